@@ -1,0 +1,39 @@
+# smores: `make demo` and `make test` work on a fresh clone with Python 3.11+ and the package index.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+EXAMPLES := $(patsubst examples/%/topology.yaml,%,$(wildcard examples/*/topology.yaml))
+
+.PHONY: install test demo examples bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "smores needs Python 3.11+, found " + sys.version.split()[0] + " (set PYTHON=python3.11)")'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $@
+
+test: install
+	$(BIN)/pytest
+
+demo: install
+	@mkdir -p out/mobile-manipulator
+	$(BIN)/smores plan examples/mobile-manipulator/topology.yaml examples/mobile-manipulator/poses.yaml -o out/mobile-manipulator/plan.json
+	@$(BIN)/smores summary out/mobile-manipulator/plan.json
+	@echo "plan written to out/mobile-manipulator/plan.json"
+
+examples: install
+	@for e in $(EXAMPLES); do \
+	  mkdir -p out/$$e && \
+	  $(BIN)/smores plan examples/$$e/topology.yaml examples/$$e/poses.yaml -o out/$$e/plan.json && \
+	  echo "out/$$e/plan.json" || exit 1; \
+	done
+
+bench: install
+	$(BIN)/python bench/bench_plan.py
+
+clean:
+	rm -rf out .pytest_cache .hypothesis

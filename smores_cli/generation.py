@@ -1,0 +1,90 @@
+"""Random valid instances: target topologies and floor poses, for tests and benchmarks.
+
+Topologies are grown on the unfolding lattice (Sec. 5.1), so Definition 1
+holds by construction: each new module attaches to a free face of a placed
+module whose neighbouring cell is empty, with a random mating face.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .geometry import QUARTER_DIR, Face, child_offset
+from .model import Connection, Floor, Poses, Topology
+
+__all__ = ["random_topology", "random_floor"]
+
+_FACES = (Face.TOP, Face.BOTTOM, Face.LEFT, Face.RIGHT)
+
+
+def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: bool = True,
+                    name: str | None = None) -> Topology:
+    """A random tree of ``n`` modules that unfolds onto the plane.
+
+    Parameters
+    ----------
+    n : int
+        Number of modules (>= 1).
+    seed : int
+        Seed of the generator; equal seeds give equal topologies.
+    module_width : float
+        w, metres.
+    lr_faces : bool
+        Allow LEFT/RIGHT as the mating face of the module added (grown from
+        module 0).  The planner re-roots the tree at Algorithm 1's root, so
+        with ``False`` helpers may still be needed on the path to module 0.
+    """
+    rng = np.random.default_rng(seed)
+    cells = {(0, 0): 0}
+    state = [(0, 0, 0)]  # (i, j, k) per module
+    used = [set()]
+    conns = []
+    open_slots = [(0, f) for f in _FACES]
+    child_faces = _FACES if lr_faces else (Face.TOP, Face.BOTTOM)
+    while len(state) < n and open_slots:
+        idx = int(rng.integers(len(open_slots)))
+        parent, face = open_slots[idx]
+        open_slots[idx] = open_slots[-1]
+        open_slots.pop()
+        if face in used[parent]:
+            continue
+        child_face = child_faces[int(rng.integers(len(child_faces)))]
+        di, dj, dk = child_offset(face, child_face)
+        pi, pj, pk = state[parent]
+        ci, cj = QUARTER_DIR[pk]
+        cell = (pi + ci * di - cj * dj, pj + cj * di + ci * dj)
+        if cell in cells:
+            continue
+        child = len(state)
+        cells[cell] = child
+        state.append((cell[0], cell[1], (pk + dk) % 4))
+        used[parent].add(face)
+        used.append({child_face})
+        conns.append(Connection(child, child_face, parent, face, 0 if face is child_face is Face.BOTTOM else None))
+        open_slots += [(child, f) for f in _FACES if f is not child_face]
+    return Topology(name=name or f"random-{n}-{seed}", module_width=module_width,
+                    modules=tuple(range(len(state))), connections=tuple(conns))
+
+
+def random_floor(n: int, seed: int, module_width: float = 0.08, gap: float = 0.05, helpers: int = 0,
+                 density: float = 0.35) -> Floor:
+    """Random poses for ``n`` modules (and ``helpers`` helpers) on the floor.
+
+    Centres lie on a jittered square grid of pitch ``module_width + 2 * gap``
+    (a random subset of its cells, filled to ``density``), so every pair is at
+    least ``module_width`` apart; headings are uniform in [-pi, pi).
+    """
+    rng = np.random.default_rng(seed)
+    total = n + helpers
+    pitch = module_width + 2 * gap
+    side = max(1, math.ceil(math.sqrt(total / density)))
+    cells = rng.choice(side * side, size=total, replace=False)
+    jitter = rng.uniform(-gap * 0.999, gap * 0.999, size=(total, 2))
+    xy = np.stack([cells % side, cells // side], axis=1) * pitch + jitter
+    xy -= xy.mean(axis=0)
+    theta = rng.uniform(-math.pi, math.pi, size=total)
+    arr = np.column_stack([xy, theta]).round(4)
+    return Floor(modules=Poses(tuple(range(n)), arr[:n]),
+                 helpers=Poses(tuple(f"H{i}" for i in range(helpers)), arr[n:]))

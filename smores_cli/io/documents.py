@@ -1,0 +1,187 @@
+"""smores' JSON documents: the core's dataclasses to and from plain JSON.
+
+Formats (schemas under ``schemas/``):
+
+* ``smores.unfolded/1`` - topology, root tau, CN table, depths, unfolded poses;
+* ``smores.assigned/1`` - plus the floor, m_tau, f: V -> M, its cost, targets;
+* ``smores.plan/1``     - plus the groups of Algorithm 2.
+
+Ids keep their YAML type as values; object keys are strings and are mapped
+back to typed ids through the typed id lists each document carries
+(``topology.modules`` for targets, ``initial`` for physical modules).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..geometry import Face
+from ..model import Action, Assignment, Connection, Floor, Group, Plan, Poses, Topology, Unfolding
+from ..unfolding import unfold
+from ..validation import check_structure
+
+__all__ = [
+    "UNFOLDED", "ASSIGNED", "PLAN",
+    "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
+    "read_unfolding", "read_assignment", "read_plan",
+]
+
+UNFOLDED, ASSIGNED, PLAN = "smores.unfolded/1", "smores.assigned/1", "smores.plan/1"
+
+
+def _pose(row) -> dict:
+    return {"x": float(row[0]), "y": float(row[1]), "theta": float(row[2])}
+
+
+def _poses_object(poses: Poses) -> dict:
+    return {str(m): _pose(poses.array[i]) for i, m in enumerate(poses.ids)}
+
+
+def _poses_list(poses: Poses) -> list:
+    return [{"id": m, **_pose(poses.array[i])} for i, m in enumerate(poses.ids)]
+
+
+def _connection(c: Connection) -> dict:
+    out = {"a": c.a, "face_a": c.face_a.value, "b": c.b, "face_b": c.face_b.value}
+    if c.orientation is not None:
+        out["orientation"] = c.orientation
+    return out
+
+
+def _topology(t: Topology) -> dict:
+    out = {"modules": list(t.modules), "connections": [_connection(c) for c in t.connections]}
+    if t.dropped:
+        out["dropped_connections"] = [_connection(c) for c in t.dropped]
+    return out
+
+
+def root_document(u: Unfolding) -> dict:
+    """``smores root`` output: ``{"root": tau, "cn": {module: {face: count}}}`` (Algorithm 1)."""
+    return {"root": u.root, "cn": {str(v): {f.value: u.cn[v][f] for f in Face} for v in u.topology.modules}}
+
+
+def validation_document(u: Unfolding, floor: Floor | None = None) -> dict:
+    """``smores validate`` output: a summary of a valid topology (and floor)."""
+    doc = {
+        "format": "smores.validation/1",
+        "valid": True,
+        "name": u.topology.name,
+        "modules": len(u.topology.modules),
+        "connections": len(u.topology.connections),
+        "root": u.root,
+        "depth": u.tree.height,
+        "dropped_connections": [_connection(c) for c in u.topology.dropped],
+    }
+    if floor is not None:
+        doc["helpers"] = len(floor.helpers)
+    return doc
+
+
+def _header(fmt: str, t: Topology) -> dict:
+    return {"format": fmt, "name": t.name, "module_width": t.module_width, "topology": _topology(t)}
+
+
+def unfolded_document(u: Unfolding) -> dict:
+    """``smores.unfolded/1``: the target unfolded from its root (Eq. 2), poses in tau's frame."""
+    doc = _header(UNFOLDED, u.topology)
+    doc["root"] = u.root
+    doc["depth"] = {str(v): u.tree.depth[v] for v in u.tree.order}
+    doc["cn"] = root_document(u)["cn"]
+    doc["unfolded"] = _poses_object(u.poses())
+    return doc
+
+
+def _assignment_body(a: Assignment) -> dict:
+    doc = _header(ASSIGNED, a.unfolding.topology)
+    doc["initial"] = {"modules": _poses_list(a.floor.modules), "helpers": _poses_list(a.floor.helpers)}
+    doc["root"] = {"target": a.unfolding.root, "module": a.root_module}
+    doc["assignment"] = {str(v): m for v, m in a.mapping.items()}
+    doc["assignment_cost"] = a.cost
+    doc["targets"] = _poses_object(a.targets)
+    return doc
+
+
+def assigned_document(a: Assignment) -> dict:
+    """``smores.assigned/1``: f: V -> M (Sec. 5.1) with every module's world target pose."""
+    return _assignment_body(a)
+
+
+def plan_document(p: Plan) -> dict:
+    """``smores.plan/1``: the assignment and the parallel groups of Algorithm 2."""
+    doc = _assignment_body(p.assignment)
+    doc["format"] = PLAN
+    doc["groups"] = [
+        {"depth": g.depth, "actions": [{"module": a.module, "face": a.face.value, "to": a.to,
+                                        "to_face": a.to_face.value, "helper": a.helper} for a in g.actions]}
+        for g in p.groups
+    ]
+    return doc
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_topology(doc: dict) -> Topology:
+    t = doc["topology"]
+
+    def conn(c):
+        return Connection(c["a"], Face(c["face_a"]), c["b"], Face(c["face_b"]), c.get("orientation"))
+
+    return Topology(name=doc["name"], module_width=float(doc["module_width"]), modules=tuple(t["modules"]),
+                    connections=tuple(conn(c) for c in t["connections"]),
+                    dropped=tuple(conn(c) for c in t.get("dropped_connections", [])))
+
+
+def _typed(ids, key: str, field: str):
+    table = {str(m): m for m in ids}
+    if key not in table:
+        raise InputError(f"unknown module id {key!r}", field=field, expected="an id of this document")
+    return table[key]
+
+
+def read_unfolding(doc: dict) -> Unfolding:
+    """Rebuild the :class:`Unfolding` of an unfolded, assigned or plan document.
+
+    The unfolding is recomputed from the topology and the stored root, so it
+    is consistent whatever the document says besides.
+    """
+    topology = _read_topology(doc)
+    root = doc["root"]["target"] if isinstance(doc["root"], dict) else doc["root"]
+    if root not in topology.modules:
+        raise InputError(f"root {root!r} is not a module of the topology", field="root")
+    return unfold(check_structure(topology), root=root)
+
+
+def _read_poses(rows: list) -> Poses:
+    return Poses(tuple(r["id"] for r in rows), np.array([[r["x"], r["y"], r["theta"]] for r in rows], dtype=float))
+
+
+def read_assignment(doc: dict) -> Assignment:
+    """Rebuild the :class:`Assignment` of an assigned or plan document."""
+    unfolding = read_unfolding(doc)
+    floor = Floor(modules=_read_poses(doc["initial"]["modules"]), helpers=_read_poses(doc["initial"].get("helpers", [])))
+    targets = unfolding.topology.modules
+    mapping = {_typed(targets, k, f"assignment.{k}"): m for k, m in doc["assignment"].items()}
+    if set(mapping) != set(targets) or sorted(map(str, mapping.values())) != sorted(map(str, floor.modules.ids)):
+        raise InputError("the assignment is not one-to-one between target and physical modules", field="assignment")
+    rows = []
+    for m in floor.modules.ids:
+        t = doc["targets"].get(str(m))
+        if t is None:
+            raise InputError(f"no target pose for module {m!r}", field="targets")
+        rows.append([t["x"], t["y"], t["theta"]])
+    return Assignment(unfolding=unfolding, floor=floor, root_module=doc["root"]["module"],
+                      mapping={v: mapping[v] for v in targets}, cost=float(doc["assignment_cost"]),
+                      targets=Poses(floor.modules.ids, np.array(rows, dtype=float)))
+
+
+def read_plan(doc: dict) -> Plan:
+    """Rebuild a :class:`Plan` from a ``smores.plan/1`` document."""
+    groups = tuple(
+        Group(depth=g["depth"], actions=tuple(
+            Action(module=a["module"], face=Face(a["face"]), to=a["to"], to_face=Face(a["to_face"]), helper=a.get("helper"))
+            for a in g["actions"]))
+        for g in doc["groups"]
+    )
+    return Plan(assignment=read_assignment(doc), groups=groups)

@@ -1,0 +1,80 @@
+import json
+
+import jsonschema
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from smores_cli.generation import random_floor, random_topology
+from smores_cli.io import documents as docs
+from smores_cli.io.output import dumps
+from smores_cli.io.schemas import schema
+from smores_cli.planning import plan
+from smores_cli.validation import validate
+
+from .conftest import load_task
+
+
+def _check(doc, name):
+    jsonschema.Draft202012Validator(schema(name)).validate(json.loads(dumps(doc)))
+
+
+def test_plan_document_has_the_contract_keys(task):
+    name, topology, floor = task
+    doc = docs.plan_document(plan(topology, floor))
+    _check(doc, "plan")
+    assert doc["format"] == "smores.plan/1" and doc["module_width"] == 0.08
+    assert set(doc["root"]) == {"target", "module"} and doc["root"]["target"] == 0
+    assert set(doc["assignment"]) == {str(v) for v in topology.modules}
+    assert set(doc["targets"]) == {str(m) for m in floor.modules.ids}
+    for g in doc["groups"]:
+        for a in g["actions"]:
+            assert set(a) == {"module", "face", "to", "to_face", "helper"}
+            assert a["face"] in ("TOP", "BOTTOM", "LEFT", "RIGHT")
+
+
+def test_ids_keep_their_yaml_type_as_values():
+    doc = docs.plan_document(plan(*load_task("rc-car")))
+    assert doc["root"] == {"target": 0, "module": 2}
+    assert doc["assignment"]["0"] == 2 and isinstance(doc["assignment"]["0"], int)
+    assert doc["groups"][0]["actions"][0]["helper"] == "H"
+
+
+@given(st.integers(1, 40), st.integers(0, 1000))
+def test_documents_round_trip_byte_identically(n, seed):
+    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=1))
+    text = dumps(docs.plan_document(p))
+    again = dumps(docs.plan_document(docs.read_plan(json.loads(text))))
+    assert again == text
+    assigned = dumps(docs.assigned_document(docs.read_assignment(json.loads(dumps(docs.assigned_document(p.assignment))))))
+    assert assigned == dumps(docs.assigned_document(p.assignment))
+
+
+def test_every_emitted_document_matches_its_schema(task):
+    name, topology, floor = task
+    u = validate(topology)
+    _check(docs.unfolded_document(u), "unfolded")
+    _check(docs.root_document(u), "root")
+    _check(docs.validation_document(u, floor), "validation")
+    p = plan(topology, floor)
+    _check(docs.assigned_document(p.assignment), "assigned")
+
+
+def test_schemas_are_valid_2020_12():
+    for name in ("topology", "poses", "unfolded", "assigned", "plan", "root", "validation"):
+        s = schema(name)
+        assert s["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+        jsonschema.Draft202012Validator.check_schema(s)
+
+
+def test_mixed_int_and_string_ids_survive_the_round_trip():
+    from smores_cli.geometry import Face
+    from smores_cli.model import Connection, Floor, Poses, Topology
+    import numpy as np
+
+    t = Topology("mixed", 0.08, (0, "arm"), (Connection("arm", Face.TOP, 0, Face.BOTTOM),))
+    floor = Floor(Poses(("a", 7), np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])), Poses((), np.zeros((0, 3))))
+    p = plan(t, floor)
+    back = docs.read_plan(json.loads(dumps(docs.plan_document(p))))
+    assert set(back.assignment.mapping) == {0, "arm"}
+    assert set(back.assignment.mapping.values()) == {"a", 7}

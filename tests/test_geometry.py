@@ -1,0 +1,67 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from smores_cli.geometry import Face, child_offset, compose, parse_face, relative, wrap_angle
+
+
+def test_face_frames_follow_fig5b_conventions():
+    # TOP +x, BOTTOM -x, LEFT +y, RIGHT -y (body frame, x forward)
+    assert Face.TOP.angle == 0
+    assert Face.LEFT.angle == pytest.approx(math.pi / 2)
+    assert Face.BOTTOM.angle == pytest.approx(math.pi)
+    assert wrap_angle(Face.RIGHT.angle) == pytest.approx(-math.pi / 2)
+
+
+def test_top_top_child_pose_is_eq2_example():
+    # Sec. 5.1: TOP of m_j attached to TOP of m_i gives p_ji = [w, 0, pi]
+    di, dj, dk = child_offset(Face.TOP, Face.TOP)
+    assert (di, dj) == (1, 0)
+    assert dk * math.pi / 2 == pytest.approx(math.pi)
+
+
+@pytest.mark.parametrize("face", list(Face))
+@pytest.mark.parametrize("child_face", list(Face))
+def test_mating_faces_point_at_each_other(face, child_face):
+    di, dj, dk = child_offset(face, child_face)
+    assert (di, dj) == (round(math.cos(face.angle)), round(math.sin(face.angle)))
+    child_normal = dk * math.pi / 2 + child_face.angle  # in the parent's frame
+    assert math.cos(child_normal) == pytest.approx(-di, abs=1e-12)
+    assert math.sin(child_normal) == pytest.approx(-dj, abs=1e-12)
+
+
+@pytest.mark.parametrize("text,face", [("T", Face.TOP), ("b", Face.BOTTOM), ("LEFT", Face.LEFT), ("right", Face.RIGHT)])
+def test_parse_face_accepts_short_and_full_names(text, face):
+    assert parse_face(text) is face
+
+
+def test_parse_face_rejects_unknown():
+    with pytest.raises(ValueError):
+        parse_face("FRONT")
+
+
+def test_opposite_faces():
+    assert Face.LEFT.opposite is Face.RIGHT and Face.TOP.opposite is Face.BOTTOM
+    assert Face.LEFT.is_side and Face.RIGHT.is_side and not Face.TOP.is_side and not Face.BOTTOM.is_side
+
+
+finite = st.floats(-10, 10, allow_nan=False)
+
+
+@given(finite, finite, finite, finite, finite, finite)
+def test_relative_inverts_compose(bx, by, bt, x, y, t):
+    base = np.array([bx, by, bt])
+    local = np.array([[x, y, t]])
+    back = relative(base, compose(base, local))
+    assert back[0, :2] == pytest.approx(local[0, :2], abs=1e-9)
+    assert math.cos(back[0, 2] - t) == pytest.approx(1.0, abs=1e-9)
+
+
+@given(st.floats(-100, 100, allow_nan=False))
+def test_wrap_angle_range(theta):
+    w = float(wrap_angle(theta))
+    assert -math.pi <= w < math.pi
+    assert math.cos(w) == pytest.approx(math.cos(theta), abs=1e-9)

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from smores_cli.errors import InputError
+from smores_cli.geometry import Face
+from smores_cli.model import Connection, Floor, Poses, Topology
+from smores_cli.validation import check_floor, check_structure, validate
+
+from .conftest import load_task
+
+T, B, L, R = Face.TOP, Face.BOTTOM, Face.LEFT, Face.RIGHT
+
+
+def topo(modules, *conns, w=0.08):
+    return Topology("t", w, tuple(modules), tuple(Connection(*c) for c in conns))
+
+
+@pytest.mark.parametrize("t,field,words", [
+    (topo([]), "modules", "no modules"),
+    (topo([0], w=0.0), "module_width", "not positive"),
+    (topo([0], w=-0.08), "module_width", "not positive"),
+    (topo([0, 1, 0], (0, T, 1, B)), "modules[2]", "listed twice"),
+    (topo([0, 1], (0, T, 7, B)), "connections[0].b", "unknown module 7"),
+    (topo([0, 1], (0, T, 0, B)), "connections[0]", "connected to itself"),
+    (topo([0, 1, 2], (0, T, 1, B), (2, B, 0, T)), "connections[1].face_b", "face TOP of module 0 is used twice"),
+    (topo([0, 1], (0, B, 1, B, 1)), "connections[0].orientation", "orientation 1"),
+    (topo([0, 1, 2], (0, T, 1, B), (1, T, 2, B), (2, T, 0, B)), "connections[2]", "closes a loop"),
+    (topo([0, 1, 2], (0, T, 1, B)), "modules[2]", "disconnected"),
+])
+def test_structure_errors_name_the_field(t, field, words):
+    with pytest.raises(InputError) as info:
+        check_structure(t)
+    assert info.value.field == field
+    assert words in info.value.message
+    assert info.value.subject == "topology"
+
+
+def test_bottom_bottom_orientation_0_is_fine():
+    assert validate(topo([0, 1], (0, B, 1, B, 0))).root in (0, 1)
+
+
+def test_spanning_tree_drops_loop_closing_connections_in_file_order():
+    # a 2x2 square of modules closes a loop; the last connection listed is dropped
+    t = topo([0, 1, 2, 3], (1, B, 0, T), (2, R, 1, L), (3, T, 2, B), (0, L, 3, R))
+    with pytest.raises(InputError):
+        check_structure(t)
+    kept = check_structure(t, spanning_tree=True)
+    assert kept.dropped == (t.connections[3],)
+    assert len(kept.connections) == 3
+    assert validate(t, spanning_tree=True).topology.dropped == (t.connections[3],)
+
+
+def test_single_module_is_valid():
+    u = validate(topo(["solo"]))
+    assert u.root == "solo" and u.tree.height == 0
+
+
+def _floor(rows, helpers=()):
+    return Floor(Poses(tuple(range(len(rows))), np.array(rows, dtype=float)),
+                 Poses(tuple(h for h, _ in helpers), np.array([p for _, p in helpers], dtype=float).reshape(-1, 3)))
+
+
+def test_floor_count_mismatch():
+    t, _ = load_task("mobile-manipulator")
+    with pytest.raises(InputError, match="6 module poses given for a topology of 7"):
+        check_floor(_floor([[i, 0, 0] for i in range(6)]), t)
+
+
+def test_floor_non_finite_is_named():
+    t = topo([0, 1], (0, T, 1, B))
+    with pytest.raises(InputError) as info:
+        check_floor(_floor([[0, 0, 0], [1, np.nan, 0]]), t)
+    assert info.value.field == "modules.1.y"
+
+
+def test_floor_too_close_names_both_including_helpers():
+    t = topo([0, 1], (0, T, 1, B))
+    with pytest.raises(InputError) as info:
+        check_floor(_floor([[0, 0, 0], [0.5, 0, 0]], helpers=[("H", [0.05, 0.0, 0.0])]), t)
+    assert "0" in info.value.message and "'H'" in info.value.message and info.value.subject == "poses"
+    # exactly w apart is allowed ("closer than w" is the error)
+    check_floor(_floor([[0, 0, 0], [0.08, 0, 0]]), t)
+
+
+def test_helper_id_clashing_with_module_id():
+    t = topo([0, 1], (0, T, 1, B))
+    with pytest.raises(InputError, match="also a module id"):
+        check_floor(_floor([[0, 0, 0], [1, 0, 0]], helpers=[(1, [2.0, 0, 0])]), t)
