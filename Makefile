@@ -34,6 +34,7 @@ examples: install
 
 bench: install
 	$(BIN)/python bench/bench_plan.py
+	$(BIN)/python bench/bench_solvers.py
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

@@ -8,11 +8,12 @@ errors exit 2 (click's default).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import click
 
 from . import __version__
-from .errors import SmoresError
+from .errors import InputError, SmoresError
 from .io import documents as docs
 from .io.files import load_json, load_poses, load_topology
 from .io.output import dumps, write_text
@@ -28,7 +29,7 @@ class _Cli(click.Group):
         try:
             return super().invoke(ctx)
         except SmoresError as err:
-            click.echo(f"smores: error: {err.one_line()}", err=True)
+            click.echo("smores: error: " + " ".join(err.one_line().splitlines()), err=True)
             ctx.exit(1)
 
 
@@ -42,7 +43,15 @@ def _core(fn, *args, sources: dict, **kwargs):
 
 
 def _emit(doc: dict, output):
-    write_text(dumps(doc), output)
+    try:
+        write_text(dumps(doc), output)
+    except OSError as exc:
+        if output in (None, "-"):
+            raise
+        detail, culprit = exc.strerror or str(exc), exc.filename
+        if culprit is not None and not Path(culprit).name.startswith(f".{Path(output).name}."):  # not our temp file
+            detail += f": {culprit}"
+        raise InputError(f"cannot write: {detail}", file=output, expected="a writable file path") from None
 
 
 def _warn_dropped(topology):

@@ -22,16 +22,21 @@ DEFAULT_MODULE_WIDTH = 0.08
 
 def read_text(path: str) -> tuple[str, str]:
     """Read a file, or standard input for ``-``; returns ``(text, display name)``."""
-    if path == "-":
-        return sys.stdin.read(), "<stdin>"
+    name = "<stdin>" if path == "-" else path
     try:
-        return Path(path).read_text(encoding="utf-8"), path
+        if path == "-":
+            stream = getattr(sys.stdin, "buffer", None)
+            return (stream.read().decode("utf-8") if stream is not None else sys.stdin.read()), name
+        return Path(path).read_text(encoding="utf-8"), name
     except FileNotFoundError:
-        raise InputError("no such file", file=path) from None
+        raise InputError("no such file", file=name) from None
     except IsADirectoryError:
-        raise InputError("is a directory, not a file", file=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", file=path) from None
+        raise InputError("is a directory, not a file", file=name) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})", file=name,
+                         expected="a UTF-8 text file") from None
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
 
 
 def _load_yaml_file(path: str, schema_name: str):
@@ -83,8 +88,16 @@ def load_poses(path: str) -> tuple[Floor, Source]:
     return floor, source
 
 
+class _NonFiniteNumber(ValueError):
+    pass
+
+
 def _reject_constant(name):
-    raise ValueError(name)
+    raise _NonFiniteNumber(name)
+
+
+_SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan"}
+"""The schema of each document format, so a command that reads several formats checks each by its own."""
 
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:
@@ -93,15 +106,22 @@ def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) ->
     source = Source(name)
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as exc:
-        line = getattr(exc, "lineno", None)
-        raise InputError(f"not valid JSON: {exc}", file=name, line=line) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON: {exc.msg} (column {exc.colno})", file=name, line=exc.lineno,
+                         expected="a smores JSON document") from None
+    except _NonFiniteNumber as exc:
+        raise InputError(f"not valid JSON: {exc} is not a JSON number", file=name,
+                         expected="finite numbers only") from None
+    except ValueError as exc:  # e.g. an integer too long to convert
+        raise InputError(f"not valid JSON: {exc}", file=name) from None
     if not isinstance(doc, dict):
-        raise InputError("not a smores document (a JSON object was expected)", file=name)
+        kind = {list: "a JSON array", str: "a JSON string", bool: "a JSON boolean", type(None): "JSON null"}
+        raise InputError(f"the file holds {kind.get(type(doc), 'a JSON number')}, not a smores document", file=name,
+                         expected="a JSON object with a 'format' field")
     if formats and doc.get("format") not in formats:
-        raise InputError(f"format {doc.get('format')!r} is not one this command reads", file=name,
-                         field="format", expected=" or ".join(formats))
+        what = f"{doc['format']!r} is not a format this command reads" if "format" in doc else "missing field 'format'"
+        raise InputError(what, file=name, field="format", expected=" or ".join(formats))
     if schema_name:
-        check(doc, schema_name, source)
+        check(doc, _SCHEMA_OF_FORMAT.get(doc.get("format"), schema_name) if formats else schema_name, source)
     return doc, source
 

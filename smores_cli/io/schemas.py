@@ -42,29 +42,50 @@ def _path_of(data, path) -> str:
     return out
 
 
+_TYPE_WORDS = {"object": "a mapping", "array": "a list", "number": "a number", "integer": "an integer",
+               "string": "a string", "boolean": "true or false", "null": "null"}
+
+
+def _shown(value) -> str:
+    """A value as the user wrote it: YAML/JSON spelling for null and booleans, kinds for containers."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
 def _explain(err) -> tuple[str, str | None]:
     v, inst = err.validator, err.instance
-    shown = repr(inst) if not isinstance(inst, (dict, list)) else type(inst).__name__.replace("dict", "a mapping").replace("list", "a list")
+    shown = _shown(inst)
+    desc = err.schema.get("description") if isinstance(err.schema, dict) else None
     if v == "type":
         want = err.validator_value
-        want = " or ".join(want) if isinstance(want, list) else want
-        want = {"object": "a mapping", "array": "a list"}.get(want, want)
-        return f"{shown} has the wrong type", str(want)
+        want = [want] if isinstance(want, str) else list(want)
+        return f"{shown} has the wrong type", " or ".join(_TYPE_WORDS.get(t, t) for t in want)
     if v == "enum":
-        return f"{shown} is not allowed", "one of " + ", ".join(map(str, err.validator_value))
+        return f"{shown} is not allowed", desc or "one of " + ", ".join(map(_shown, err.validator_value))
     if v == "const":
-        return f"{shown} is not allowed", repr(err.validator_value)
+        return f"{shown} is not allowed", _shown(err.validator_value)
     if v == "required":
         missing = err.message.split("'")[1] if "'" in err.message else err.message
         return f"missing field {missing!r}", None
     if v == "additionalProperties":
-        return err.message.replace("Additional properties are not allowed", "unknown field(s)"), \
-            "only " + ", ".join(sorted(err.schema.get("properties", {})))
+        known = err.schema.get("properties", {})
+        extra = [k for k in inst if k not in known] if isinstance(inst, dict) else []
+        what = f"unknown field {extra[0]!r}" if extra else "unknown field(s)"
+        return what, "only " + ", ".join(sorted(known))
     if v in ("exclusiveMinimum", "minimum", "maximum", "exclusiveMaximum"):
         word = {"exclusiveMinimum": "greater than", "minimum": "at least", "maximum": "at most",
                 "exclusiveMaximum": "less than"}[v]
         return f"{shown} is out of range", f"a number {word} {err.validator_value}"
-    desc = err.schema.get("description") if isinstance(err.schema, dict) else None
+    if v in ("minItems", "maxItems"):
+        word = {"minItems": "at least", "maxItems": "at most"}[v]
+        return f"{shown} has {len(inst)} item(s)", f"{word} {err.validator_value}"
     return err.message, desc
 
 
@@ -80,6 +101,15 @@ def check(data, name: str, source: Source) -> None:
     if err is None:
         return
     path = list(err.absolute_path)
-    field = _path_of(data, path) or None
     message, expected = _explain(err)
-    raise source.locate(InputError(message, field=field, expected=expected))
+    if err.validator == "additionalProperties" and isinstance(err.instance, dict):
+        # point at the first unknown key itself, so its line is the one shown
+        extra = [k for k in err.instance if k not in err.schema.get("properties", {})]
+        path += extra[:1]
+    field = _path_of(data, path) or None
+    line = None
+    if not path:  # the whole document is at fault
+        line = source.lines.get("")
+        if err.validator == "type":
+            message = "the file is empty" if data is None else f"the file holds {_shown(data)}"
+    raise source.locate(InputError(message, field=field, line=line, expected=expected))

@@ -60,10 +60,10 @@ def parse_yaml(text: str, file: str):
         node = loader.get_single_node()
         lines = {}
         data = None if node is None else _convert(loader, node, "", lines)
+    except InputError as err:
+        raise err.located(file=file) from None
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        raise InputError(f"YAML syntax error: {exc.problem or exc.context}", file=file,
-                         line=mark.line + 1 if mark else None) from None
+        raise _syntax_error(exc, text, file) from None
     except yaml.YAMLError as exc:
         raise InputError(f"YAML error: {exc}", file=file) from None
     finally:
@@ -71,18 +71,56 @@ def parse_yaml(text: str, file: str):
     return data, Source(file, lines)
 
 
+def _syntax_error(exc, text: str, file: str) -> InputError:
+    """One line for a PyYAML error: the problem, what was being parsed, and the most useful line.
+
+    PyYAML reports an unclosed bracket or quote at the end of the stream (often
+    a line past the last one); the line where the construct started is then
+    the one to show.
+    """
+    problem, context = exc.problem, exc.context
+    pmark, cmark = exc.problem_mark, exc.context_mark
+    mark = pmark or cmark
+    if pmark is not None and cmark is not None and _only_blank_after(text, pmark):
+        mark = cmark
+    if context and problem:
+        where = f" (line {cmark.line + 1})" if cmark is not None and cmark.line != mark.line else ""
+        message = f"{context}{where}: {problem}"
+    else:
+        message = problem or context or str(exc)
+    return InputError(f"YAML syntax error: {message}", file=file, line=mark.line + 1 if mark else None)
+
+
+def _only_blank_after(text: str, mark) -> bool:
+    """True when nothing but white space follows ``mark`` (line/column based, loader independent)."""
+    rows = text.split("\n")
+    if mark.line >= len(rows):
+        return True
+    return not (rows[mark.line][mark.column:] + "".join(rows[mark.line + 1:])).strip()
+
+
+_PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
+
+
 def _convert(loader, node, path, lines):
     lines.setdefault(path, node.start_mark.line + 1)
+    plain = _PLAIN_TAGS.get(type(node))
+    if plain is not None and node.tag != plain:
+        tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+        raise InputError(f"YAML tag {tag} is not supported here", field=path or None,
+                         line=node.start_mark.line + 1, expected="a plain mapping or list")
     if isinstance(node, yaml.MappingNode):
         loader.flatten_mapping(node)
         out = {}
         for key_node, value_node in node.value:
             key = loader.construct_object(key_node, deep=True)
             if isinstance(key, (list, dict)):
-                raise InputError("a mapping key must be a scalar", file=None, line=key_node.start_mark.line + 1)
+                raise InputError("a mapping key must be a scalar, not a list or mapping", field=path or None,
+                                 line=key_node.start_mark.line + 1, expected="a plain key such as a module id")
             sub = field_path(path, key, False)
             if key in out:
-                raise yaml.constructor.ConstructorError(None, None, f"key {key!r} given twice", key_node.start_mark)
+                raise InputError(f"key {key!r} is given twice (also line {lines[sub]})", field=sub,
+                                 line=key_node.start_mark.line + 1, expected="each key once")
             lines[sub] = key_node.start_mark.line + 1
             out[key] = _convert(loader, value_node, sub, lines)
         return out
