@@ -34,6 +34,9 @@ __all__ = [
     "Action",
     "Group",
     "Plan",
+    "Kinematics",
+    "ScheduledAction",
+    "Choreography",
 ]
 
 ModuleId = Union[int, str]
@@ -255,8 +258,77 @@ class Group:
 
 
 @dataclass(frozen=True)
+class Kinematics:
+    """Limits of the differential-drive module model (Sec. 5.3.1, Eq. 4), in one place.
+
+    Attributes
+    ----------
+    speed : float
+        Maximum linear speed |v| while navigating, m/s.
+    turn_rate : float
+        Maximum turn rate |omega|, rad/s.
+    approach_speed : float
+        Linear speed of the final straight approach (Sec. 5.3.3), m/s.
+    dock_time : float
+        Seconds from contact until the EP-Faces are confirmed docked (Sec. 3).
+    cell : float
+        Side of the routing grid's square cells, metres (Sec. 6: 10 cm).
+    """
+
+    speed: float = 0.05
+    turn_rate: float = 1.0
+    approach_speed: float = 0.02
+    dock_time: float = 2.0
+    cell: float = 0.10
+
+
+@dataclass(frozen=True)
+class ScheduledAction:
+    """When an assembly action happens (seconds from the start of the plan).
+
+    ``start``: the module (or its helper) starts moving for this action;
+    ``approach``: its final straight approach begins; ``docked``: it is docked.
+    """
+
+    module: ModuleId
+    to: ModuleId
+    start: float
+    approach: float
+    docked: float
+    helper: ModuleId | None = None
+
+
+@dataclass(frozen=True)
+class Choreography:
+    """Timed trajectories of every module and helper, and the docking schedule (Sec. 5.2-5.3).
+
+    Attributes
+    ----------
+    routes : dict
+        ``id -> ndarray (k, 4)`` of rows ``[t, x, y, theta]`` (s, m, m, rad),
+        world frame, time-ordered, piecewise linear, from the initial pose to
+        the target pose (helpers: to where they park).  Before its first row
+        and after its last row an entity stands still.
+    schedule : tuple of ScheduledAction
+        One per assembly action, in group order.
+    makespan : float
+        The last ``docked`` time, seconds.
+    kinematics : Kinematics
+    mode : str
+        ``"paper"`` (groups one after another) or ``"pipelined"``.
+    """
+
+    routes: Mapping
+    schedule: tuple
+    makespan: float
+    kinematics: Kinematics
+    mode: str
+
+
+@dataclass(frozen=True)
 class Plan:
-    """An assignment together with its parallel assembly sequence."""
+    """An assignment, its parallel assembly sequence and, when routed, its choreography."""
 
     assignment: Assignment
     groups: tuple = field(default_factory=tuple)
+    choreography: Choreography | None = None

@@ -57,6 +57,7 @@ def unfold(topology: Topology, root=None) -> Unfolding:
         cn, tree = connector_counts(topology, adj), rooted_tree(topology, root, adj)
     cells = lattice_cells(tree)
     seen = {}
+    via = {frozenset((c.a, c.b)): i for i, c in enumerate(topology.connections)}
     for v in tree.order:
         spot = cells[v][:2]
         if spot in seen:
@@ -66,7 +67,7 @@ def unfold(topology: Topology, root=None) -> Unfolding:
                 f"modules {a!r} and {b!r} both unfold onto the spot "
                 f"({spot[0] * w:.3f}, {spot[1] * w:.3f}) m from root {root!r}: "
                 "the topology cannot be laid flat (Definition 1)",
-                field="connections", subject="topology",
+                field=f"connections[{via[frozenset((tree.parent[v], v))]}]", subject="topology",
             )
         seen[spot] = v
     return Unfolding(topology=topology, cn=cn, tree=tree, cells=cells)

@@ -84,7 +84,7 @@ def check_structure(topology: Topology, spanning_tree: bool = False) -> Topology
         raise _topology_error("the topology has no modules", field="modules", expected="at least one module")
     w = topology.module_width
     if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
-        raise _topology_error(f"module width {w!r} is not positive", field="module_width",
+        raise _topology_error(f"module width {w!r} is not a positive finite number", field="module_width",
                          expected="a positive number of metres, e.g. 0.08")
     seen = {}
     for i, m in enumerate(topology.modules):
@@ -153,13 +153,18 @@ def check_floor(floor: Floor, topology: Topology) -> None:
     """
     n = len(topology.modules)
     if len(floor.modules) != n:
-        raise _poses_error(f"{len(floor.modules)} module poses given for a topology of {n} modules",
-                         field="modules", expected=f"{n} module poses")
-    names = {str(m): m for m in floor.modules.ids}
-    for h in floor.helpers.ids:
-        if str(h) in names:
-            raise _poses_error(f"helper id {h!r} is also a module id", field=f"helpers.{h}",
-                             expected="helper ids distinct from module ids")
+        given = len(floor.modules)
+        raise _poses_error(f"{given} module pose{'s' if given != 1 else ''} given for a topology of {n} "
+                           f"module{'s' if n != 1 else ''}", field="modules", expected=f"{n} module poses")
+    names = {}
+    for group, poses in (("modules", floor.modules), ("helpers", floor.helpers)):
+        for m in poses.ids:
+            if str(m) in names:
+                other_group, other = names[str(m)]
+                raise _poses_error(f"{group[:-1]} id {m!r} clashes with {other_group[:-1]} id {other!r}",
+                                   field=f"{group}.{m}",
+                                   expected="distinct ids for all modules and helpers (1 and '1' count as the same)")
+            names[str(m)] = (group, m)
     for group, poses in (("modules", floor.modules), ("helpers", floor.helpers)):
         bad = ~np.isfinite(poses.array)
         if bad.any():

@@ -17,8 +17,9 @@ def topo(modules, *conns, w=0.08):
 
 @pytest.mark.parametrize("t,field,words", [
     (topo([]), "modules", "no modules"),
-    (topo([0], w=0.0), "module_width", "not positive"),
-    (topo([0], w=-0.08), "module_width", "not positive"),
+    (topo([0], w=0.0), "module_width", "not a positive finite number"),
+    (topo([0], w=-0.08), "module_width", "not a positive finite number"),
+    (topo([0], w=float("inf")), "module_width", "not a positive finite number"),
     (topo([0, 1, 0], (0, T, 1, B)), "modules[2]", "listed twice"),
     (topo([0, 1], (0, T, 7, B)), "connections[0].b", "unknown module 7"),
     (topo([0, 1], (0, T, 0, B)), "connections[0]", "connected to itself"),
@@ -84,5 +85,13 @@ def test_floor_too_close_names_both_including_helpers():
 
 def test_helper_id_clashing_with_module_id():
     t = topo([0, 1], (0, T, 1, B))
-    with pytest.raises(InputError, match="also a module id"):
+    with pytest.raises(InputError, match="helper id 1 clashes with module id 1"):
         check_floor(_floor([[0, 0, 0], [1, 0, 0]], helpers=[(1, [2.0, 0, 0])]), t)
+
+
+def test_ids_equal_as_text_are_one_module():
+    # 1 and "1" would both be "1" as JSON keys: reject instead of losing a target
+    t = topo([0, 1], (0, T, 1, B))
+    floor = Floor(Poses((1, "1"), np.array([[0.0, 0, 0], [1.0, 0, 0]])), Poses((), np.zeros((0, 3))))
+    with pytest.raises(InputError, match="module id '1' clashes with module id 1"):
+        check_floor(floor, t)

@@ -150,7 +150,11 @@ def read_unfolding(doc: dict) -> Unfolding:
     root = doc["root"]["target"] if isinstance(doc["root"], dict) else doc["root"]
     if root not in topology.modules:
         raise InputError(f"root {root!r} is not a module of the topology", field="root")
-    return unfold(check_structure(topology), root=root)
+    try:
+        return unfold(check_structure(topology), root=root)
+    except InputError as err:  # fields of a document's topology live under "topology."
+        raise InputError(err.message, field=f"topology.{err.field}" if err.field else "topology",
+                         expected=err.expected) from None
 
 
 def _read_poses(rows: list) -> Poses:
@@ -171,7 +175,11 @@ def read_assignment(doc: dict) -> Assignment:
         if t is None:
             raise InputError(f"no target pose for module {m!r}", field="targets")
         rows.append([t["x"], t["y"], t["theta"]])
-    return Assignment(unfolding=unfolding, floor=floor, root_module=doc["root"]["module"],
+    m_tau = doc["root"]["module"]
+    if mapping.get(unfolding.root) != m_tau:
+        raise InputError(f"root module {m_tau!r} is not the module assigned to the root {unfolding.root!r}",
+                         field="root.module", expected=repr(mapping.get(unfolding.root)))
+    return Assignment(unfolding=unfolding, floor=floor, root_module=m_tau,
                       mapping={v: mapping[v] for v in targets}, cost=float(doc["assignment_cost"]),
                       targets=Poses(floor.modules.ids, np.array(rows, dtype=float)))
 

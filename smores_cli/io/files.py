@@ -59,7 +59,9 @@ def load_topology(path: str) -> tuple[Topology, Source]:
                 raise source.locate(InputError(f"unknown face {c[side]!r}", field=f"connections[{i}].{side}",
                                                expected="TOP, BOTTOM, LEFT, RIGHT or T, B, L, R")) from None
         connections.append(Connection(c["a"], faces[0], c["b"], faces[1], c.get("orientation")))
-    default_name = Path(source.file).parent.name if source.file != "<stdin>" else "topology"
+    stem = Path(source.file).stem
+    default_name = "topology" if source.file == "<stdin>" else (
+        Path(source.file).resolve().parent.name if stem == "topology" else stem)
     topology = Topology(
         name=str(data.get("name", default_name)),
         module_width=float(data.get("module_width", DEFAULT_MODULE_WIDTH)),
