@@ -7,18 +7,22 @@ errors exit 2 (click's default).
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
 import click
 
 from . import __version__
+from .checking import check_plan
+from .choreography import MODES
 from .errors import InputError, SmoresError
 from .io import documents as docs
 from .io.files import load_json, load_poses, load_topology
 from .io.output import dumps, write_text
 from .io.summary import summary_text
-from .planning import assign_checked, plan as plan_core, sequence_plan
+from .model import Kinematics
+from .planning import assign_checked, plan as plan_core, route_plan, sequence_plan
 from .validation import validate as validate_core
 
 __all__ = ["main"]
@@ -65,6 +69,39 @@ output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, w
 spanning_option = click.option("--spanning-tree", is_flag=True,
                                help="Drop connections that close loops (reported) instead of rejecting the topology.")
 input_path = click.Path(dir_okay=False, allow_dash=True)
+_KIN = Kinematics()
+_ROUTING = [
+    click.option("--schedule", type=click.Choice(MODES), default="pipelined", show_default=True,
+                 help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as "
+                      "the parent is in place."),
+    click.option("--routes/--no-routes", default=False, show_default=True,
+                 help="Also plan collision-free routes and the timed docking schedule (experimental: the "
+                      "default turns to --routes once routing is complete)."),
+    click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.speed, show_default=True,
+                 help="Maximum linear speed, m/s."),
+    click.option("--turn-rate", type=click.FloatRange(min=0, min_open=True), default=_KIN.turn_rate,
+                 show_default=True, help="Maximum turn rate, rad/s."),
+    click.option("--approach-speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.approach_speed,
+                 show_default=True, help="Speed of the final straight approach, m/s."),
+    click.option("--dock-time", type=click.FloatRange(min=0), default=_KIN.dock_time, show_default=True,
+                 help="Seconds from contact until docked."),
+    click.option("--cell", type=click.FloatRange(min=0, min_open=True), default=_KIN.cell, show_default=True,
+                 help="Routing grid cell, m (Sec. 6: 0.10)."),
+]
+
+
+def routing_options(fn):
+    """Add --schedule, --no-routes and the kinematic limits (Sec. 5.3.1); the command gets ``routing``."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, schedule, routes, speed, turn_rate, approach_speed, dock_time, cell, **kwargs):
+        kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
+                         cell=cell)
+        return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin}, **kwargs)
+
+    for opt in reversed(_ROUTING):
+        wrapper = opt(wrapper)
+    return wrapper
 
 
 @click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
@@ -133,25 +170,64 @@ def assign(unfolded, poses, output):
 
 @main.command()
 @click.argument("assigned", type=input_path)
+@routing_options
 @output_option
-def sequence(assigned, output):
-    """Sequence docking actions in parallel groups (Algorithm 2): smores.plan/1."""
+def sequence(assigned, routing, output):
+    """Sequence docking actions in parallel groups (Algorithm 2) and route them: smores.plan/1."""
     doc, src = load_json(assigned, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
     assignment = _core(docs.read_assignment, doc, sources={"topology": src})
-    plan = _core(sequence_plan, assignment, sources={"topology": src, "poses": src})
-    _emit(docs.plan_document(plan), output)
+    result = _core(sequence_plan, assignment, sources={"topology": src, "poses": src})
+    if routing["routes"]:
+        result = _core(route_plan, result, routing["schedule"], routing["kinematics"], sources={"topology": src})
+    _emit(docs.plan_document(result), output)
+
+
+@main.command()
+@click.argument("document", metavar="ASSIGNED_OR_PLAN", type=input_path)
+@routing_options
+@output_option
+def route(document, routing, output):
+    """Add collision-free routes and the docking schedule to an assigned or sequenced document."""
+    doc, src = load_json(document, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
+    if doc["format"] == docs.PLAN:
+        sequenced = _core(docs.read_plan, doc, sources={"topology": src})
+    else:
+        sequenced = _core(sequence_plan, _core(docs.read_assignment, doc, sources={"topology": src}),
+                          sources={"topology": src, "poses": src})
+    sequenced = _core(route_plan, sequenced, routing["schedule"], routing["kinematics"], sources={"topology": src})
+    _emit(docs.plan_document(sequenced), output)
+
+
+@main.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
+@output_option
+def check(plan_file, output):
+    """Verify a routed plan: collisions, ordering, start and end poses, speed limits.
+
+    Prints a smores.check/1 report; exits 1 and names the first violation on stderr if there is one.
+    """
+    doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    plan = _core(docs.read_plan, doc, sources={"topology": src})
+    violations = check_plan(plan)
+    _emit(docs.check_document(violations), output)
+    if violations:
+        v = violations[0]
+        more = f" ({len(violations) - 1} more)" if len(violations) > 1 else ""
+        click.echo(f"smores: error: {src.file}: {v.kind}: {v.message}{more}", err=True)
+        sys.exit(1)
 
 
 @main.command()
 @click.argument("topology", type=input_path)
 @click.argument("poses", type=input_path)
 @spanning_option
+@routing_options
 @output_option
-def plan(topology, poses, spanning_tree, output):
-    """Plan a self-assembly: validate, root, unfold, assign, sequence -> smores.plan/1."""
+def plan(topology, poses, spanning_tree, routing, output):
+    """Plan a self-assembly: validate, root, unfold, assign, sequence, route -> smores.plan/1."""
     top, tsrc = load_topology(topology)
     floor, psrc = load_poses(poses)
-    result = _core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc})
+    result = _core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc}, **routing)
     _warn_dropped(result.assignment.unfolding.topology)
     _emit(docs.plan_document(result), output)
 

@@ -288,6 +288,10 @@ class ScheduledAction:
 
     ``start``: the module (or its helper) starts moving for this action;
     ``approach``: its final straight approach begins; ``docked``: it is docked.
+    For an action with a helper (Sec. 5.3.3), ``pickup`` is when the helper
+    has docked to the module and starts carrying it and ``release`` when it
+    undocks after the module is docked: in between the two move as one body,
+    one module width apart.
     """
 
     module: ModuleId
@@ -296,6 +300,8 @@ class ScheduledAction:
     approach: float
     docked: float
     helper: ModuleId | None = None
+    pickup: float | None = None
+    release: float | None = None
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,23 @@
-"""The whole planning pipeline of Sec. 5 as one pure function.
+"""The whole planning pipeline of Sec. 5 as pure functions.
 
-``plan = sequence(assign(unfold(validate(topology)), floor))``; each step is
-also a CLI subcommand so the pipeline can be run piecewise through files.
+``plan = route(sequence(assign(unfold(validate(topology)), floor)))``; each
+step is also a CLI subcommand so the pipeline can be run piecewise through
+files.  Routed plans are verified by the independent checker
+(:mod:`smores_cli.checking`) before they are returned: a plan that collides
+is never produced.
 """
 
 from __future__ import annotations
 
 from .assignment import assign
-from .model import Floor, Plan, Topology, Unfolding
+from .checking import first_violation
+from .choreography import choreograph
+from .errors import PlanningError
+from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .sequencing import sequence
 from .validation import check_floor, validate
 
-__all__ = ["plan", "assign_checked", "sequence_plan"]
+__all__ = ["plan", "assign_checked", "sequence_plan", "route_plan"]
 
 
 def assign_checked(unfolding: Unfolding, floor: Floor):
@@ -25,8 +31,24 @@ def sequence_plan(assignment) -> Plan:
     return Plan(assignment=assignment, groups=sequence(assignment))
 
 
-def plan(topology: Topology, floor: Floor, spanning_tree: bool = False) -> Plan:
-    """Validate, find the root, unfold, assign and sequence (Sec. 4-5.2).
+def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinematics = Kinematics()) -> Plan:
+    """Routes and docking schedule for a sequenced plan (Sec. 5.2-5.3), verified.
+
+    Raises
+    ------
+    PlanningError
+        If no schedule is found, or (a bug) the routes fail the safety check.
+    """
+    routed = choreograph(sequenced, kinematics, schedule)
+    violation = first_violation(routed)
+    if violation is not None:
+        raise PlanningError(f"the planned routes fail the safety check ({violation.kind}): {violation.message}")
+    return routed
+
+
+def plan(topology: Topology, floor: Floor, spanning_tree: bool = False, routes: bool = False,
+         schedule: str = "pipelined", kinematics: Kinematics = Kinematics()) -> Plan:
+    """Validate, find the root, unfold, assign, sequence and route (Sec. 4-5).
 
     Parameters
     ----------
@@ -36,9 +58,15 @@ def plan(topology: Topology, floor: Floor, spanning_tree: bool = False) -> Plan:
         Initial poses of the free modules and helpers (metres, radians).
     spanning_tree : bool
         Drop loop-closing connections instead of rejecting loops.
+    routes : bool
+        Also plan routes and the timed schedule (default ``False``: Algorithm 2's groups only).
+    schedule : {"pipelined", "paper"}
+    kinematics : Kinematics
+        Module speed limits and grid cell.
 
     Returns
     -------
     Plan
     """
-    return sequence_plan(assign_checked(validate(topology, spanning_tree), floor))
+    sequenced = sequence_plan(assign_checked(validate(topology, spanning_tree), floor))
+    return route_plan(sequenced, schedule, kinematics) if routes else sequenced

@@ -34,7 +34,7 @@ import numpy as np
 
 from .motion import min_distance
 
-__all__ = ["Grid", "Reservations", "route_agent", "footprint"]
+__all__ = ["Grid", "Reservations", "route_agent", "route_pair", "footprint", "footprint_of", "DIRS"]
 
 
 class Grid:
@@ -82,6 +82,16 @@ def _segments_distance(a0, a1, b0, b1):
     return np.where(crossing, 0.0, d)
 
 
+def footprint_of(grid: Grid, polylines, width: float) -> tuple[set, set]:
+    """Union of :func:`footprint` over several polylines."""
+    nodes, edges = set(), set()
+    for pts in polylines:
+        n, e = footprint(grid, pts, width)
+        nodes |= n
+        edges |= e
+    return nodes, edges - {e for e in edges if e[0] in nodes or e[1] in nodes}
+
+
 def footprint(grid: Grid, points: np.ndarray, width: float) -> tuple[set, set]:
     """Nodes and edges a continuous piece blocks.
 
@@ -107,12 +117,15 @@ def footprint(grid: Grid, points: np.ndarray, width: float) -> tuple[set, set]:
     nodes = np.column_stack([ii.ravel(), jj.ravel()])
     xy = nodes * c
     near = _segment_distance(xy, a, b).min(axis=1) < width
-    blocked_nodes = {tuple(n) for n in nodes[near]}
+    nodes = nodes.tolist()
+    near = near.tolist()
+    blocked_nodes = {tuple(n) for n, hit in zip(nodes, near) if hit}
+    nodes = np.array(nodes, dtype=np.int64)
     edges = set()
     for step in ((1, 0), (0, 1)):
         e1 = nodes + step
         d = _segments_distance(xy, e1 * c, a, b).min(axis=1)
-        for n, m in zip(nodes[d < width], e1[d < width]):
+        for n, m in zip(nodes[d < width].tolist(), e1[d < width].tolist()):
             n, m = tuple(n), tuple(m)
             if n not in blocked_nodes and m not in blocked_nodes:
                 edges.add((n, m))
@@ -121,6 +134,12 @@ def footprint(grid: Grid, points: np.ndarray, width: float) -> tuple[set, set]:
 
 def _edge(a, b):
     return (a, b) if a <= b else (b, a)
+
+
+def _mine(holder, owner) -> bool:
+    """Is ``holder`` the planning ``owner`` (an id, or a frozenset of ids moving as one)?"""
+    return holder == owner or (isinstance(owner, frozenset) and holder in owner) or (
+        isinstance(holder, frozenset) and owner in holder)
 
 
 class Reservations:
@@ -154,30 +173,30 @@ class Reservations:
         """True if no one else holds any of ``keys`` (nodes or edges) at step ``k`` or later."""
         for key in keys:
             last = self.last_use.get(key)
-            if last is not None and last[0] >= k and last[1] != owner:
+            if last is not None and last[0] >= k and not _mine(last[1], owner):
                 return False
         return True
 
     # ----------------------------------------------------------------- grid agents
     def node_free(self, node, k, owner) -> bool:
         o = self.nodes.get((node, k))
-        if o is not None and o != owner:
+        if o is not None and not _mine(o, owner):
             return False
         idle = self.idle.get(node)
-        if idle is not None and idle[0] != owner:
+        if idle is not None and not _mine(idle[0], owner):
             return False
-        if any(self.tracks[p][0] != owner for p in self.cont_nodes.get((node, k), ())):
+        if any(not _mine(self.tracks[p][0], owner) for p in self.cont_nodes.get((node, k), ())):
             return False
-        return not any(f <= k and self.tracks[p][0] != owner for f, p in self.forever_nodes.get(node, ()))
+        return not any(f <= k and not _mine(self.tracks[p][0], owner) for f, p in self.forever_nodes.get(node, ()))
 
     def edge_free(self, a, b, k, owner) -> bool:
         e = _edge(a, b)
         o = self.edges.get((e, k))
-        if o is not None and o != owner:
+        if o is not None and not _mine(o, owner):
             return False
-        if any(self.tracks[p][0] != owner for p in self.cont_edges.get((e, k), ())):
+        if any(not _mine(self.tracks[p][0], owner) for p in self.cont_edges.get((e, k), ())):
             return False
-        return not any(f <= k and self.tracks[p][0] != owner for f, p in self.forever_edges.get(e, ()))
+        return not any(f <= k and not _mine(self.tracks[p][0], owner) for f, p in self.forever_edges.get(e, ()))
 
     def hold(self, owner, k, a, b=None):
         """Grid agent ``owner`` holds node ``a`` (and ``b`` and the edge a-b) during step ``k``."""
@@ -190,41 +209,56 @@ class Reservations:
             self._used(_edge(a, b), k, owner)
 
     # ----------------------------------------------------------------- continuous pieces
-    def piece_fits(self, owner, track, nodes, edges, k0, k1, step) -> bool:
-        """Can a continuous piece with this footprint run during steps ``k0 .. k1-1``?"""
+    def piece_fits(self, owner, tracks, nodes, edges, k0, k1, step) -> bool:
+        """Can a continuous piece (one track, or a list moving together) run during steps ``k0 .. k1-1``?"""
+        return self.piece_conflict(owner, tracks, nodes, edges, k0, k1, step) is None
+
+    def piece_conflict(self, owner, tracks, nodes, edges, k0, k1, step):
+        """Why a continuous piece cannot run during steps ``k0 .. k1-1``: ``None`` if it can,
+        ``"later"`` if waiting may help, ``"never"`` if it meets something that will not move
+        (an idle module or a placed one)."""
+        tracks = tracks if isinstance(tracks, list) else [tracks]
         w = self.width - 1e-9
+        for n in nodes:
+            idle = self.idle.get(n)
+            if idle is not None and not _mine(idle[0], owner):
+                point = np.array([[0.0, idle[1][0], idle[1][1], 0.0]])
+                if any(min_distance(tr, point)[0] < w for tr in tracks):
+                    return "never"
+        forever = set()
+        for n in nodes:
+            forever.update(p for f, p in self.forever_nodes.get(n, ()) if f < k1)
+        for e in edges:
+            forever.update(p for f, p in self.forever_edges.get(e, ()) if f < k1)
+        t0, t1 = k0 * step, k1 * step
+        for p in forever:
+            other_owner, others, f, _ = self.tracks[p]
+            if not _mine(other_owner, owner) and any(
+                    min_distance(tr, ot, max(t0, f * step), t1)[0] < w for tr in tracks for ot in others):
+                return "never" if f <= k0 else "later"
         seen = set()
         for k in range(k0, k1):
             for n in nodes:
                 o = self.nodes.get((n, k))
-                if o is not None and o != owner:
-                    return False
+                if o is not None and not _mine(o, owner):
+                    return "later"
                 seen.update(self.cont_nodes.get((n, k), ()))
             for e in edges:
                 o = self.edges.get((e, k))
-                if o is not None and o != owner:
-                    return False
+                if o is not None and not _mine(o, owner):
+                    return "later"
                 seen.update(self.cont_edges.get((e, k), ()))
-        for n in nodes:
-            idle = self.idle.get(n)
-            if idle is not None and idle[0] != owner:
-                point = np.array([[0.0, idle[1][0], idle[1][1], 0.0]])
-                if min_distance(track, point)[0] < w:
-                    return False
-            seen.update(p for f, p in self.forever_nodes.get(n, ()) if f < k1)
-        for e in edges:
-            seen.update(p for f, p in self.forever_edges.get(e, ()) if f < k1)
-        t0, t1 = k0 * step, k1 * step
         for p in seen:
-            other_owner, other, _, _ = self.tracks[p]
-            if other_owner != owner and min_distance(track, other, t0, t1)[0] < w:
-                return False
-        return True
+            other_owner, others, _, _ = self.tracks[p]
+            if not _mine(other_owner, owner) and any(
+                    min_distance(tr, ot, t0, t1)[0] < w for tr in tracks for ot in others):
+                return "later"
+        return None
 
     def hold_piece(self, owner, track, nodes, edges, k0, k1, forever=False) -> int:
         """Record a continuous piece; with ``forever`` it holds its footprint from ``k0`` on."""
         pid = len(self.tracks)
-        self.tracks[pid] = (owner, track, k0, k1)
+        self.tracks[pid] = (owner, track if isinstance(track, list) else [track], k0, k1)
         if forever:
             for n in nodes:
                 self.forever_nodes.setdefault(n, []).append((k0, pid))
@@ -319,4 +353,114 @@ def route_agent(res: Reservations, owner, start, axis: int, k0: int, goal, turn_
                 parent[s] = state
                 counter += 1
                 heapq.heappush(frontier, (s[2] - k0 + h(s[0], s[1]), counter, s))
+    return None
+
+
+DIRS = ((1, 0), (0, 1), (-1, 0), (0, -1))
+"""Grid directions by quarter turn."""
+
+
+def _add(a, d, s=1):
+    return (a[0] + s * d[0], a[1] + s * d[1])
+
+
+def pair_footprint(x, h, move):
+    """Nodes and edges a helper at node ``x`` carrying a module ahead along direction ``h`` holds for one move.
+
+    ``move`` is ``"wait"``, ``"forward"``, ``"backward"``, or ``"turn+"`` /
+    ``"turn-"`` (a quarter turn of the helper in place, the carried module
+    swinging round it at one module width).
+    """
+    d = DIRS[h]
+    ahead = _add(x, d)
+    if move == "wait":
+        return (x, ahead), ((x, ahead),)
+    if move == "forward":
+        far = _add(x, d, 2)
+        return (x, ahead, far), ((x, ahead), (ahead, far))
+    if move == "backward":
+        back = _add(x, d, -1)
+        return (back, x, ahead), ((back, x), (x, ahead))
+    d2 = DIRS[(h + (1 if move == "turn+" else -1)) % 4]
+    side, corner = _add(x, d2), _add(ahead, d2)
+    return (x, ahead, side, corner), ((x, ahead), (x, side), (ahead, corner), (side, corner))
+
+
+def _pair_free(res, owner, x, h, move, k, steps=1):
+    nodes, edges = pair_footprint(x, h, move)
+    return all(res.node_free(n, q, owner) for q in range(k, k + steps) for n in nodes) and all(
+        res.edge_free(a, b, q, owner) for q in range(k, k + steps) for a, b in edges)
+
+
+def hold_pair(res, owner, x, h, move, k, steps=1):
+    """Hold a pair move's footprint for ``steps`` steps from ``k``."""
+    nodes, edges = pair_footprint(x, h, move)
+    for q in range(k, k + steps):
+        for n in nodes:
+            res.nodes[(n, q)] = owner
+            res._used(n, q, owner)
+        for a, b in edges:
+            res.edges[(_edge(a, b), q)] = owner
+            res._used(_edge(a, b), q, owner)
+
+
+def route_pair(res: Reservations, owner, start, heading: int, k0: int, goal, turn_steps: int, horizon: int,
+               goal_until: int | None = None) -> list | None:
+    """Space-time A* for a helper carrying a module (Sec. 5.3.3, Fig. 7).
+
+    The helper stands on a node with heading ``DIRS[heading]``; the carried
+    module hangs one module width ahead of it.  The pair drives along the
+    helper's heading, or turns a quarter turn about the helper's centre.
+
+    Returns
+    -------
+    list of (k, node, heading, move) or None
+        States at successive step boundaries (``move`` is how the pair got
+        there, ``None`` for the first), or ``None`` within the horizon.
+    """
+    gi, gj = goal
+
+    def est(node, hd):
+        dx, dy = goal[0] - node[0], goal[1] - node[1]
+        if dx and dy:
+            return abs(dx) + abs(dy) + turn_steps
+        if (dx and DIRS[hd][0] == 0) or (dy and DIRS[hd][1] == 0):
+            return abs(dx) + abs(dy) + turn_steps
+        return abs(dx) + abs(dy)
+
+    if not _pair_free(res, owner, start, heading, "wait", k0):
+        return None
+    first = (start, heading, k0)
+    parent = {first: (None, None)}
+    frontier = [(est(start, heading), 0, first)]
+    counter = 0
+    while frontier:
+        _, _, state = heapq.heappop(frontier)
+        node, hd, k = state
+        if goal_until is not None and k > goal_until:
+            continue
+        if node == goal and (goal_until is None or _pair_free(res, owner, node, hd, "wait", k, goal_until - k)):
+            out = []
+            while state is not None:
+                prev, move = parent[state]
+                out.append((state[2], state[0], state[1], move))
+                state = prev
+            return list(reversed(out))
+        if k - k0 > horizon:
+            continue
+        succ = []
+        if _pair_free(res, owner, node, hd, "wait", k):
+            succ.append(((node, hd, k + 1), "wait"))
+        if _pair_free(res, owner, node, hd, "forward", k):
+            succ.append(((_add(node, DIRS[hd]), hd, k + 1), "forward"))
+        if _pair_free(res, owner, node, hd, "backward", k):
+            succ.append(((_add(node, DIRS[hd], -1), hd, k + 1), "backward"))
+        for turn, dh in (("turn+", 1), ("turn-", -1)):
+            if _pair_free(res, owner, node, hd, turn, k, turn_steps):
+                succ.append(((node, (hd + dh) % 4, k + turn_steps), turn))
+        for s, move in succ:
+            if s not in parent:
+                parent[s] = (state, move)
+                counter += 1
+                heapq.heappush(frontier, (s[2] - k0 + est(s[0], s[1]), counter, s))
     return None

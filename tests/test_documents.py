@@ -42,7 +42,7 @@ def test_ids_keep_their_yaml_type_as_values():
 
 @given(st.integers(1, 40), st.integers(0, 1000))
 def test_documents_round_trip_byte_identically(n, seed):
-    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=1))
+    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=1), routes=False)
     text = dumps(docs.plan_document(p))
     again = dumps(docs.plan_document(docs.read_plan(json.loads(text))))
     assert again == text

@@ -19,7 +19,7 @@ def test_identical_inputs_give_byte_identical_plans(task):
 @given(st.integers(1, 60), st.integers(0, 10_000))
 def test_targets_form_the_unfolded_topology(n, seed):
     topology = random_topology(n, seed)
-    p = plan(topology, random_floor(n, seed, helpers=1))
+    p = plan(topology, random_floor(n, seed, helpers=1), routes=False)
     a = p.assignment
     w = topology.module_width
     # every connection ends up with its two module centres w apart, facing faces mating

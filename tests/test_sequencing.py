@@ -28,13 +28,13 @@ def _tuples(group):
 
 @pytest.mark.parametrize("name", sorted(PAPER_GROUPS))
 def test_paper_action_groups_reproduced(name):
-    p = plan(*load_task(name))
+    p = plan(*load_task(name), routes=False)
     assert [_tuples(g) for g in p.groups] == PAPER_GROUPS[name]
     assert all(a.helper is None for g in p.groups for a in g.actions)
 
 
 def test_rc_car_groups_and_helper():
-    p = plan(*load_task("rc-car"))
+    p = plan(*load_task("rc-car"), routes=False)
     # Fig. 16a: (1, R, 2, L) and (3, L, 2, R) through the one helping module; Fig. 16c lists the
     # published mapping's depth-2 group, ours swaps targets 4 and 6 (modules 7 and 4)
     assert _tuples(p.groups[0]) == {(1, R, 2, L), (3, L, 2, R)}
@@ -46,14 +46,14 @@ def test_rc_car_groups_and_helper():
 def test_side_docking_without_helper_names_the_actions():
     topology, floor = load_task("rc-car")
     with pytest.raises(InputError) as info:
-        plan(topology, Floor(floor.modules, Poses((), np.zeros((0, 3)))))
+        plan(topology, Floor(floor.modules, Poses((), np.zeros((0, 3)))), routes=False)
     assert "(1, RIGHT, 2, LEFT)" in info.value.message and "(3, LEFT, 2, RIGHT)" in info.value.message
     assert info.value.field == "helpers"
 
 
 @given(st.integers(1, 80), st.integers(0, 10_000), st.integers(1, 3))
 def test_groups_respect_algorithm2_invariants(n, seed, helpers):
-    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers))
+    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers), routes=False)
     tree, f = p.assignment.unfolding.tree, p.assignment.mapping
     m_tau = p.assignment.root_module
     placed = {m_tau}
@@ -81,7 +81,7 @@ def test_several_helpers_work_in_parallel():
     # a row of modules all docking LEFT faces to their parents' TOP, fanned out from a root
     topology = random_topology(40, 7)
     floor = random_floor(40, 7, helpers=3)
-    p = plan(topology, floor)
+    p = plan(topology, floor, routes=False)
     for g in p.groups:
         used = [a.helper for a in g.actions if a.helper is not None]
         if len(used) >= 3:

@@ -17,13 +17,15 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import Face
-from ..model import Action, Assignment, Connection, Floor, Group, Plan, Poses, Topology, Unfolding
+from ..model import (Action, Assignment, Choreography, Connection, Floor, Group, Kinematics, Plan, Poses,
+                     ScheduledAction, Topology, Unfolding)
 from ..unfolding import unfold
 from ..validation import check_structure
 
 __all__ = [
     "UNFOLDED", "ASSIGNED", "PLAN",
     "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
+    "check_document",
     "read_unfolding", "read_assignment", "read_plan",
 ]
 
@@ -107,8 +109,13 @@ def assigned_document(a: Assignment) -> dict:
     return _assignment_body(a)
 
 
+ROUND = 9
+"""Decimals kept for route rows and schedule times (nanometres, nanoseconds)."""
+
+
 def plan_document(p: Plan) -> dict:
-    """``smores.plan/1``: the assignment and the parallel groups of Algorithm 2."""
+    """``smores.plan/1``: the assignment, the parallel groups of Algorithm 2 and, when routed,
+    ``routes``, ``schedule``, ``makespan``, ``kinematics`` and ``schedule_mode``."""
     doc = _assignment_body(p.assignment)
     doc["format"] = PLAN
     doc["groups"] = [
@@ -116,7 +123,32 @@ def plan_document(p: Plan) -> dict:
                                         "to_face": a.to_face.value, "helper": a.helper} for a in g.actions]}
         for g in p.groups
     ]
+    c = p.choreography
+    if c is not None:
+        doc["schedule_mode"] = c.mode
+        doc["kinematics"] = {"speed": c.kinematics.speed, "turn_rate": c.kinematics.turn_rate,
+                             "approach_speed": c.kinematics.approach_speed, "dock_time": c.kinematics.dock_time,
+                             "cell": c.kinematics.cell}
+        doc["makespan"] = round(c.makespan, ROUND)
+        doc["schedule"] = [_scheduled(s) for s in c.schedule]
+        doc["routes"] = {str(e): [[round(float(v), ROUND) for v in row] for row in rows]
+                         for e, rows in c.routes.items()}
     return doc
+
+
+def _scheduled(s: ScheduledAction) -> dict:
+    out = {"module": s.module, "to": s.to, "start": round(s.start, ROUND), "approach": round(s.approach, ROUND),
+           "docked": round(s.docked, ROUND)}
+    if s.helper is not None:
+        out.update(helper=s.helper, pickup=round(s.pickup, ROUND), release=round(s.release, ROUND))
+    return out
+
+
+def check_document(violations) -> dict:
+    """``smores check`` output: ``{"format": "smores.check/1", "ok", "violations": [...]}`` (first 100)."""
+    return {"format": "smores.check/1", "ok": not violations, "count": len(violations),
+            "violations": [{"kind": v.kind, "message": v.message, "modules": list(v.modules),
+                            "time": None if v.time is None else round(v.time, ROUND)} for v in violations[:100]]}
 
 
 # --------------------------------------------------------------------------- reading
@@ -192,4 +224,18 @@ def read_plan(doc: dict) -> Plan:
             for a in g["actions"]))
         for g in doc["groups"]
     )
-    return Plan(assignment=read_assignment(doc), groups=groups)
+    assignment = read_assignment(doc)
+    return Plan(assignment=assignment, groups=groups, choreography=_read_choreography(doc, assignment))
+
+
+def _read_choreography(doc: dict, assignment: Assignment) -> Choreography | None:
+    if "routes" not in doc:
+        return None
+    ids = list(assignment.floor.modules.ids) + list(assignment.floor.helpers.ids)
+    routes = {_typed(ids, k, f"routes.{k}"): np.array(rows, dtype=float).reshape(-1, 4)
+              for k, rows in doc["routes"].items()}
+    schedule = tuple(ScheduledAction(s["module"], s["to"], s["start"], s["approach"], s["docked"], s.get("helper"),
+                                     s.get("pickup"), s.get("release")) for s in doc.get("schedule", []))
+    kin = Kinematics(**doc["kinematics"]) if "kinematics" in doc else Kinematics()
+    return Choreography(routes=routes, schedule=schedule, makespan=float(doc.get("makespan", 0.0)),
+                        kinematics=kin, mode=doc.get("schedule_mode", "pipelined"))
