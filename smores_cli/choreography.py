@@ -302,18 +302,32 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
         d = docks[m]
         ag = agents[m]
         k_ready = max((dock_end[u] for u in deps.predecessors(m)), default=0)
-        k_start = ag.free_from
+        act = actions[m]
+        k_free = ag.free_from if act.helper is None else max(ag.free_from, agents[act.helper].free_from)
         if mode == "paper":
             g = group_of[m]
             prev = [x for x, gi in group_of.items() if gi == g - 1]
-            k_start = max(k_start, max((dock_end[x] for x in prev), default=k_join))
-        act = actions[m]
-        if act.helper is None:
-            timing[m] = _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width,
-                                        local_target) + (None, None)
-        else:
-            timing[m] = _route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step,
-                                               turn_steps, pair_turn_steps, width, zone)
+            late = [x for x in prev if x not in dock_end]
+            if late:
+                raise PlanningError(f"the paper schedule cannot run group by group here: module {m!r} must dock "
+                                    f"before module {late[0]!r} of the previous group (its approach lane crosses "
+                                    "that target); use --schedule pipelined", field="groups")
+            starts = [max(k_free, max((dock_end[x] for x in prev), default=k_join))]
+        else:  # just in time: leave so as to arrive when the parent is in place; else wait for it
+            travel = _travel_steps(agents, act, d, grid, turn_steps)
+            starts = sorted({max(k_free, k_ready - travel), max(k_free, k_ready)})
+        for attempt, k_start in enumerate(starts):
+            try:
+                if act.helper is None:
+                    timing[m] = _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width,
+                                                local_target) + (None, None)
+                else:
+                    timing[m] = _route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step,
+                                                       turn_steps, pair_turn_steps, width, zone)
+                break
+            except PlanningError:
+                if attempt == len(starts) - 1:
+                    raise
         dock_end[m] = timing[m][3]
         group_end[group_of[m]] = max(group_end.get(group_of[m], 0), dock_end[m])
 
@@ -341,6 +355,16 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     makespan = max((s.docked for s in schedule), default=0.0)
     return replace(plan, choreography=Choreography(routes=routes, schedule=tuple(schedule), makespan=makespan,
                                                    kinematics=kin, mode=mode))
+
+
+def _travel_steps(agents, act, d, grid, turn_steps) -> int:
+    """A lower estimate of the steps from leaving to the start of the docking piece."""
+    here = agents[act.module].node
+    dist = abs(here[0] - d.staging_node[0]) + abs(here[1] - d.staging_node[1])
+    if act.helper is not None:
+        h = agents[act.helper].node
+        dist += abs(h[0] - here[0]) + abs(h[1] - here[1]) + 4
+    return dist + 2 * turn_steps
 
 
 def _priority(plan, deps, docks, agents, grid, mode, group_of) -> list:
@@ -645,6 +669,8 @@ def _route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, ste
         res.hold_piece(pair, pickup_tracks, p_nodes, p_edges, k_pick, k_carry)
         live = PairBuilder(ha.track, ma.track, width)
         _follow_pair(live, c_path, step, pair_turn_steps, grid.cell, res, pair)
+        k_arrive, stage_node, stage_heading, _ = c_path[-1]
+        hold_pair(res, pair, stage_node, stage_heading, "wait", k_arrive, k_deliver - k_arrive)
         live.wait_until(k_deliver * step)
         for tb, tr in zip((ha.track, ma.track), deliver):
             for row in tr[1:]:

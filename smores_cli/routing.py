@@ -276,6 +276,19 @@ class Reservations:
 
 
 _MOVES = ((1, 0), (-1, 0), (0, 1), (0, -1))
+MAX_EXPANSIONS = 40_000
+"""Space-time states one A* search may expand before it gives up (bounds planning time)."""
+BOX_MARGIN = 10
+"""Cells a route may stray outside the box spanned by its start and goal."""
+
+
+def _box(a, b):
+    return (min(a[0], b[0]) - BOX_MARGIN, max(a[0], b[0]) + BOX_MARGIN,
+            min(a[1], b[1]) - BOX_MARGIN, max(a[1], b[1]) + BOX_MARGIN)
+
+
+def _inside(n, box) -> bool:
+    return box[0] <= n[0] <= box[1] and box[2] <= n[1] <= box[3]
 
 
 def route_agent(res: Reservations, owner, start, axis: int, k0: int, goal, turn_steps: int,
@@ -319,6 +332,8 @@ def route_agent(res: Reservations, owner, start, axis: int, k0: int, goal, turn_
 
     if not res.node_free(start, k0, owner):
         return None
+    box = _box(start, goal)
+    expansions = 0
     start_state = (start, axis, k0)
     frontier = [(h(start, axis), 0, start_state)]
     parent = {start_state: None}
@@ -336,6 +351,9 @@ def route_agent(res: Reservations, owner, start, axis: int, k0: int, goal, turn_
             return [(s[2], s[0], s[1]) for s in reversed(path)]
         if k - k0 > horizon:
             continue
+        expansions += 1
+        if expansions > MAX_EXPANSIONS:
+            return None
         here = res.node_free(node, k, owner)
         succ = []
         if here:
@@ -344,7 +362,7 @@ def route_agent(res: Reservations, owner, start, axis: int, k0: int, goal, turn_
                 if (di != 0) != (ax == 0):
                     continue
                 nxt = (node[0] + di, node[1] + dj)
-                if res.node_free(nxt, k, owner) and res.edge_free(node, nxt, k, owner):
+                if _inside(nxt, box) and res.node_free(nxt, k, owner) and res.edge_free(node, nxt, k, owner):
                     succ.append((nxt, ax, k + 1))
             if all(res.node_free(node, k + s, owner) for s in range(1, turn_steps)):
                 succ.append((node, 1 - ax, k + turn_steps))
@@ -430,6 +448,8 @@ def route_pair(res: Reservations, owner, start, heading: int, k0: int, goal, tur
 
     if not _pair_free(res, owner, start, heading, "wait", k0):
         return None
+    box = _box(start, goal)
+    expansions = 0
     first = (start, heading, k0)
     parent = {first: (None, None)}
     frontier = [(est(start, heading), 0, first)]
@@ -446,8 +466,11 @@ def route_pair(res: Reservations, owner, start, heading: int, k0: int, goal, tur
                 out.append((state[2], state[0], state[1], move))
                 state = prev
             return list(reversed(out))
-        if k - k0 > horizon:
+        if k - k0 > horizon or not _inside(node, box):
             continue
+        expansions += 1
+        if expansions > MAX_EXPANSIONS:
+            return None
         succ = []
         if _pair_free(res, owner, node, hd, "wait", k):
             succ.append(((node, hd, k + 1), "wait"))

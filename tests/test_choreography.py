@@ -1,0 +1,114 @@
+"""The docking choreography against the safety contract, checked by the independent checker."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from smores_cli.checking import check_plan
+from smores_cli.errors import PlanningError
+from smores_cli.generation import random_floor, random_topology
+from smores_cli.io import documents as docs
+from smores_cli.io.output import dumps
+from smores_cli.model import Kinematics
+from smores_cli.planning import plan
+
+from .conftest import TASKS, load_task
+
+
+@pytest.fixture(scope="module")
+def routed():
+    return {(name, mode): plan(*load_task(name), routes=True, schedule=mode)
+            for name in TASKS for mode in ("pipelined", "paper")}
+
+
+@pytest.mark.parametrize("mode", ["pipelined", "paper"])
+@pytest.mark.parametrize("name", TASKS)
+def test_paper_tasks_meet_the_safety_contract(routed, name, mode):
+    p = routed[(name, mode)]
+    assert check_plan(p) == ()
+    c = p.choreography
+    assert c.mode == mode
+    done = {s.module: s.docked for s in c.schedule}
+    for s in c.schedule:
+        assert s.start <= s.approach <= s.docked
+        if s.to in done:  # children dock after their parents are in place
+            assert s.approach >= done[s.to]
+    assert c.makespan == pytest.approx(max(done.values()))
+    for m in p.assignment.floor.modules.ids:  # routes run from the floor pose to the target pose
+        assert c.routes[m][0, 1:] == pytest.approx(p.assignment.floor.modules.pose(m))
+        assert c.routes[m][-1, 1:3] == pytest.approx(p.assignment.targets.pose(m)[:2])
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_pipelined_is_faster_than_the_paper_schedule(routed, name):
+    assert routed[(name, "pipelined")].choreography.makespan < routed[(name, "paper")].choreography.makespan
+
+
+def test_paper_schedule_runs_groups_one_after_another(routed):
+    p = routed[("mobile-manipulator", "paper")]
+    entry = {s.module: s for s in p.choreography.schedule}
+    for g0, g1 in zip(p.groups[:-1], p.groups[1:]):
+        assert min(entry[a.module].start for a in g1.actions) >= max(entry[a.module].docked for a in g0.actions)
+
+
+def test_rc_car_helper_carries_then_releases(routed):
+    p = routed[("rc-car", "pipelined")]
+    helped = [s for s in p.choreography.schedule if s.helper is not None]
+    assert {s.module for s in helped} == {1, 3}
+    for s in helped:
+        assert s.start < s.pickup < s.approach < s.docked == s.release
+    first, second = sorted(helped, key=lambda s: s.pickup)
+    assert second.pickup > first.release  # one helper helps sequentially (Sec. 6.3)
+
+
+def test_routed_plans_are_byte_identical_and_round_trip(routed):
+    p = routed[("rc-car", "pipelined")]
+    again = plan(*load_task("rc-car"), routes=True)
+    text = dumps(docs.plan_document(p))
+    assert dumps(docs.plan_document(again)) == text
+    back = docs.read_plan(json.loads(text))
+    assert check_plan(back) == ()
+    assert dumps(docs.plan_document(back)) == text
+
+
+def test_kinematic_limits_set_the_times():
+    slow = plan(*load_task("mobile-manipulator"), routes=True, kinematics=Kinematics(speed=0.025))
+    fast = plan(*load_task("mobile-manipulator"), routes=True)
+    assert slow.choreography.makespan > fast.choreography.makespan
+    assert check_plan(slow) == ()
+
+
+@settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 14), st.integers(0, 10_000), st.sampled_from(["pipelined", "paper"]))
+def test_random_trees_get_a_safe_plan_or_a_clear_refusal(n, seed, mode):
+    sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=2))
+    try:
+        p = plan(random_topology(n, seed), random_floor(n, seed, helpers=2), routes=True, schedule=mode)
+    except PlanningError as err:
+        # a refusal names the modules involved; it is never a plan that collides
+        assert any(repr(m) in err.message for m in sequenced.assignment.floor.modules.ids) or "helper" in err.message
+        return
+    assert check_plan(p) == ()
+    assert [dataclasses.astuple(g) for g in p.groups] == [dataclasses.astuple(g) for g in sequenced.groups]
+
+
+def test_a_broken_plan_is_never_returned(monkeypatch):
+    # if the router ever produced a colliding plan, the built-in check refuses it
+    from smores_cli import planning
+
+    original = planning.choreograph
+
+    def colliding(p, kin, mode):
+        routed = original(p, kin, mode)
+        routes = dict(routed.choreography.routes)
+        a, b = list(routes)[:2]
+        routes[a] = np.vstack([routes[a], [[routes[a][-1, 0] + 100, *routes[b][-1, 1:]]]])
+        return dataclasses.replace(routed, choreography=dataclasses.replace(routed.choreography, routes=routes))
+
+    monkeypatch.setattr(planning, "choreograph", colliding)
+    with pytest.raises(PlanningError, match="safety check"):
+        plan(*load_task("holonomic-vehicle"), routes=True)
