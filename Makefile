@@ -35,6 +35,7 @@ examples: install
 bench: install
 	$(BIN)/python bench/bench_plan.py
 	$(BIN)/python bench/bench_solvers.py
+	$(BIN)/python bench/bench_routes.py
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

@@ -90,16 +90,19 @@ _ROUTING = [
 ]
 
 
-def routing_options(fn):
-    """Add --schedule, --no-routes and the kinematic limits (Sec. 5.3.1); the command gets ``routing``."""
+def routing_options(fn=None, *, flag=True):
+    """Add --schedule, the kinematic limits (Sec. 5.3.1) and, with ``flag``, --routes/--no-routes;
+    the command receives them as one ``routing`` dict."""
+    if fn is None:
+        return functools.partial(routing_options, flag=flag)
 
     @functools.wraps(fn)
-    def wrapper(*args, schedule, routes, speed, turn_rate, approach_speed, dock_time, cell, **kwargs):
+    def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, routes=True, **kwargs):
         kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
                          cell=cell)
         return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin}, **kwargs)
 
-    for opt in reversed(_ROUTING):
+    for opt in reversed(_ROUTING if flag else [o for i, o in enumerate(_ROUTING) if i != 1]):
         wrapper = opt(wrapper)
     return wrapper
 
@@ -138,9 +141,14 @@ def validate(topology, poses, spanning_tree, output):
 @output_option
 def root(topology, spanning_tree, output):
     """Find the root module tau (Algorithm 1) and print CN^v(c) for every module and face."""
+    _emit(docs.root_document(_validated(topology, spanning_tree)), output)
+
+
+def _validated(topology, spanning_tree):
     top, src = load_topology(topology)
     unfolding = _core(validate_core, top, spanning_tree, sources={"topology": src})
-    _emit(docs.root_document(unfolding), output)
+    _warn_dropped(unfolding.topology)
+    return unfolding
 
 
 @main.command()
@@ -149,10 +157,7 @@ def root(topology, spanning_tree, output):
 @output_option
 def unfold(topology, spanning_tree, output):
     """Unfold the topology onto the plane from its root (Eq. 2): smores.unfolded/1."""
-    top, src = load_topology(topology)
-    unfolding = _core(validate_core, top, spanning_tree, sources={"topology": src})
-    _warn_dropped(unfolding.topology)
-    _emit(docs.unfolded_document(unfolding), output)
+    _emit(docs.unfolded_document(_validated(topology, spanning_tree)), output)
 
 
 @main.command()
@@ -184,7 +189,7 @@ def sequence(assigned, routing, output):
 
 @main.command()
 @click.argument("document", metavar="ASSIGNED_OR_PLAN", type=input_path)
-@routing_options
+@routing_options(flag=False)
 @output_option
 def route(document, routing, output):
     """Add collision-free routes and the docking schedule to an assigned or sequenced document."""
