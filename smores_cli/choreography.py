@@ -316,7 +316,9 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
         else:  # just in time: leave so as to arrive when the parent is in place; else wait for it
             travel = _travel_steps(agents, act, d, grid, turn_steps)
             starts = sorted({max(k_free, k_ready - travel), max(k_free, k_ready)})
-        for attempt, k_start in enumerate(starts):
+        attempts = [(k, push) for push in range(3) for k in starts]
+        for attempt, (k_start, _) in enumerate(attempts):
+            res.last_idle_blocker = None
             try:
                 if act.helper is None:
                     timing[m] = _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width,
@@ -326,8 +328,14 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
                                                        turn_steps, pair_turn_steps, width, zone)
                 break
             except PlanningError:
-                if attempt == len(starts) - 1:
+                blocker = res.last_idle_blocker
+                if attempt == len(attempts) - 1:
                     raise
+                if blocker is not None and blocker in agents and blocker not in (m, act.helper):
+                    # Push (Binder et al. 2019): the idle module in the way moves off this action's lane
+                    lane = footprint_of(grid, [d.lane] + (_helper_sweep(d, grid, width) if act.helper else []), width)[0]
+                    _clear_zone(res, grid, {blocker: agents[blocker]}, zone | lane, agents[blocker].free_from,
+                                turn_steps, step, agents, strict=False)
         dock_end[m] = timing[m][3]
         group_end[group_of[m]] = max(group_end.get(group_of[m], 0), dock_end[m])
 

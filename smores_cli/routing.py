@@ -163,6 +163,7 @@ class Reservations:
         self.forever_nodes = {}  # node -> [(from_k, piece id)]
         self.forever_edges = {}  # edge -> [(from_k, piece id)]
         self.last_use = {}  # node or edge -> (last step held, owner) for grid holds and pieces
+        self.last_idle_blocker = None  # the idle entity that last made a piece impossible
 
     def _used(self, key, k, owner):
         last = self.last_use.get(key)
@@ -224,6 +225,7 @@ class Reservations:
             if idle is not None and not _mine(idle[0], owner):
                 point = np.array([[0.0, idle[1][0], idle[1][1], 0.0]])
                 if any(min_distance(tr, point)[0] < w for tr in tracks):
+                    self.last_idle_blocker = idle[0]
                     return "never"
         forever = set()
         for n in nodes:
