@@ -118,7 +118,7 @@ def _join(res, grid, agents_init, root_nodes, kin, width, step):
         chosen[e] = track
         taken.add(node)
         agents[e] = _Agent(node=node, axis=_axis_of(tb.pose[2]), free_from=k_join, track=tb)
-        res.idle[node] = (e, grid.xy(node))
+        res.idle[node] = (e, grid.xy(node), 0)
     return agents, k_join
 
 
@@ -405,16 +405,22 @@ def _clear_zone(res, grid, movers, zone, k_from, turn_steps, step, everyone=None
         for e in pending:
             ag = movers[e]
             moved = False
-            for dest in _free_nodes_near(ag.node, zone, taken, res, e, limit=4):
-                path = route_agent(res, e, ag.node, ag.axis, ag.free_from, dest, turn_steps, horizon=200)
+            dests = _free_nodes_near(ag.node, zone, taken, res, e, limit=12)
+            departures = [ag.free_from + d for d in (0, 2, 5, 10, 20, 40)]
+            for dest, k0 in ((dest, k0) for k0 in departures for dest in dests):
+                if not all(res.node_free(ag.node, q, e) for q in range(ag.free_from, k0 + 1)):
+                    continue
+                path = route_agent(res, e, ag.node, ag.axis, k0, dest, turn_steps, horizon=200)
                 if path is None or not res.unused_from([dest], path[-1][0], e):
                     continue
+                for q in range(ag.free_from, k0):
+                    res.hold(e, q, ag.node)
                 del res.idle[ag.node]
                 _follow(ag.track, path, step, turn_steps, grid.cell, res, e)
                 k_arr, node, axis = path[-1]
                 taken.discard(ag.node)
                 taken.add(dest)
-                res.idle[dest] = (e, grid.xy(dest))
+                res.idle[dest] = (e, grid.xy(dest), k_arr)
                 movers[e] = everyone[e] = _Agent(node=dest, axis=axis, free_from=k_arr, track=ag.track)
                 moved = True
                 break
@@ -687,7 +693,7 @@ def _route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, ste
         k_docked = math.ceil(t_docked / step - 1e-9)
         placed_nodes, placed_edges = footprint(grid, [d.target[:2]], width)
         res.hold_piece(m, deliver[1][-1:], placed_nodes, placed_edges, k_docked, k_docked, forever=True)
-        res.idle[park] = (hid, grid.xy(park))
+        res.idle[park] = (hid, grid.xy(park), k_end)
         agents[hid] = _Agent(node=park, axis=_axis_of(ha.track.pose[2]), free_from=k_end, track=ha.track)
         if park in zone:  # out of the way of the docks still to come
             _clear_zone(res, grid, {hid: agents[hid]}, zone, k_end, turn_steps, step, agents, strict=False)

@@ -159,7 +159,7 @@ class Reservations:
         self.cont_nodes = defaultdict(list)  # (node, k) -> [owner]
         self.cont_edges = defaultdict(list)  # (edge, k) -> [owner]
         self.tracks = {}  # continuous piece id -> (owner, track, k0, k1)
-        self.idle = {}  # node -> (owner, xy)
+        self.idle = {}  # node -> (owner, xy, from step): modules standing still there until routed
         self.forever_nodes = {}  # node -> [(from_k, piece id)]
         self.forever_edges = {}  # edge -> [(from_k, piece id)]
         self.last_use = {}  # node or edge -> (last step held, owner) for grid holds and pieces
@@ -184,7 +184,7 @@ class Reservations:
         if o is not None and not _mine(o, owner):
             return False
         idle = self.idle.get(node)
-        if idle is not None and not _mine(idle[0], owner):
+        if idle is not None and k >= idle[2] and not _mine(idle[0], owner):
             return False
         if any(not _mine(self.tracks[p][0], owner) for p in self.cont_nodes.get((node, k), ())):
             return False
@@ -222,9 +222,9 @@ class Reservations:
         w = self.width - 1e-9
         for n in nodes:
             idle = self.idle.get(n)
-            if idle is not None and not _mine(idle[0], owner):
+            if idle is not None and k1 > idle[2] and not _mine(idle[0], owner):
                 point = np.array([[0.0, idle[1][0], idle[1][1], 0.0]])
-                if any(min_distance(tr, point)[0] < w for tr in tracks):
+                if any(min_distance(tr, point, max(k0, idle[2]) * step, k1 * step)[0] < w for tr in tracks):
                     self.last_idle_blocker = idle[0]
                     return "never"
         forever = set()
