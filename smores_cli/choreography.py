@@ -131,14 +131,16 @@ def _clear_of_root(track, res, width) -> bool:
     return _clear(track, root_track, width)
 
 
-def _dock_geometry(plan, local_targets, grid, width, kin) -> dict:
+def _dock_geometry(plan, local_targets, grid, width, kin, forbidden=None) -> dict:
     """Staging node, approach lane and blocking targets of every action (Sec. 5.3).
 
     The lane is the polyline staging node -> staging point -> target.  Targets
     of other modules closer than w to it must be placed after this action
     (they *block* it); the staging node is chosen among nearby nodes to block
-    as few as possible, and never so that an ancestor (placed before) blocks it.
+    as few as possible, and never so that an ancestor (placed before) or a
+    module in ``forbidden[module]`` blocks it.
     """
+    forbidden = forbidden or {}
     ids = list(local_targets)
     centres = np.array([local_targets[m][:2] for m in ids])
     tree = cKDTree(centres)
@@ -150,7 +152,7 @@ def _dock_geometry(plan, local_targets, grid, width, kin) -> dict:
             p = local_targets[act.to]
             n = (t[:2] - p[:2]) / np.linalg.norm(t[:2] - p[:2])
             s = t[:2] + kin.cell * n
-            ancestors, u = set(), act.to
+            ancestors, u = set(forbidden.get(act.module, ())), act.to
             while u is not None:
                 ancestors.add(u)
                 u = parent.get(u)
@@ -198,13 +200,36 @@ def _dependencies(plan, docks, root_module) -> nx.DiGraph:
                 deps.add_edge(s, a.module, why="root LEFT/RIGHT first")
         for b in docks[a.module].blocks:
             deps.add_edge(a.module, b, why="lane")
-    try:
-        cycle = nx.find_cycle(deps)
-    except nx.NetworkXNoCycle:
-        return deps
-    names = ", ".join(repr(u) for u, _ in cycle)
-    raise PlanningError(f"no docking order exists: modules {names} block each other's approach lanes "
-                        "(each target lies in another's lane)", field="groups")
+    return deps
+
+
+def _docking_order(plan, local_targets, grid, width, kin, root_module):
+    """Lanes and dependencies without a cycle: where lanes block each other in a ring, re-choose the
+    staging cell of one of them so that it avoids the next (a few tries), else fail naming the modules."""
+    forbidden = {}
+    tried = set()
+    for _ in range(40):
+        docks = _dock_geometry(plan, local_targets, grid, width, kin, forbidden)
+        deps = _dependencies(plan, docks, root_module)
+        try:
+            cycle = nx.find_cycle(deps)
+        except nx.NetworkXNoCycle:
+            return docks, deps
+        lanes = [(u, v) for u, v in cycle if deps.edges[u, v]["why"] == "lane" and (u, v) not in tried]
+        for u, v in lanes:
+            tried.add((u, v))
+            trial = {**forbidden, u: forbidden.get(u, set()) | {v}}
+            try:
+                _dock_geometry(plan, local_targets, grid, width, kin, trial)
+            except PlanningError:
+                continue
+            forbidden = trial
+            break
+        else:
+            names = ", ".join(repr(u) for u, _ in cycle)
+            raise PlanningError(f"no docking order exists: modules {names} block each other's approach lanes "
+                                "(each target lies in another's lane)", field="groups")
+    raise PlanningError("no docking order found: approach lanes keep blocking each other", field="groups")
 
 
 def _follow(track: TrackBuilder, path, step, turn_steps, cell, res, owner):
@@ -281,8 +306,7 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     movers = {e: p for e, p in local_init.items() if e != m_tau}
     agents, k_join = _join(res, grid, movers, root_nodes, kin, width, step)
 
-    docks = _dock_geometry(plan, local_target, grid, width, kin)
-    deps = _dependencies(plan, docks, m_tau)
+    docks, deps = _docking_order(plan, local_target, grid, width, kin, m_tau)
 
     zone = set()
     helped = {act.module for g in plan.groups for act in g.actions if act.helper is not None}
