@@ -734,7 +734,6 @@ def _carry_and_deliver(res, grid, pair, hid, m, d, pick, heading, k_carry, k_rea
     Returns (path, start step, [helper, module] tracks, footprint, approach s, docked s, end step, park node)
     or ``None``.
     """
-    c = grid.cell
     n = (d.lane[1] - d.target[:2]) / np.linalg.norm(d.lane[1] - d.target[:2])  # outward face normal
     helper_stage = d.lane[1] + width * n
     final_heading = math.atan2(-n[1], -n[0])

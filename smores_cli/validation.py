@@ -179,6 +179,6 @@ def check_floor(floor: Floor, topology: Topology) -> None:
         dist = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
         order = np.lexsort((pairs[:, 1], pairs[:, 0]))
         i, j = pairs[order[0]]
-        (ga, a), (gb, b) = ids[i], ids[j]
+        (_, a), (gb, b) = ids[i], ids[j]
         raise _poses_error(f"{a!r} and {b!r} stand {dist[order[0]]:.4f} m apart, closer than the module width {w} m",
                          field=f"{gb}.{b}", expected=f"centres at least {w} m apart")

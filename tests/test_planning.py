@@ -8,7 +8,6 @@ from smores_cli.io import documents as docs
 from smores_cli.io.output import dumps
 from smores_cli.planning import plan
 
-from .conftest import load_task
 
 
 def test_identical_inputs_give_byte_identical_plans(task):
