@@ -38,14 +38,14 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError, PlanningError
 from .geometry import compose, relative
-from .model import Choreography, Kinematics, Plan, ScheduledAction, id_key
+from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
 from .motion import PairBuilder, TrackBuilder, min_distance
 from .routing import (DIRS, Grid, Reservations, footprint, footprint_of, hold_pair, pair_footprint, route_agent,
                       route_pair)
 
 __all__ = ["MODES", "choreograph"]
 
-MODES = ("pipelined", "paper")
+MODES = SCHEDULES
 
 
 @dataclass

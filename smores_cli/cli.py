@@ -14,14 +14,12 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .checking import check_plan
-from .choreography import MODES
 from .errors import InputError, SmoresError
 from .io import documents as docs
 from .io.files import load_json, load_poses, load_topology
 from .io.output import dumps, write_text
 from .io.summary import summary_text
-from .model import Kinematics
+from .model import SCHEDULES, Kinematics
 from .planning import assign_checked, plan as plan_core, route_plan, sequence_plan
 from .validation import validate as validate_core
 
@@ -71,7 +69,7 @@ spanning_option = click.option("--spanning-tree", is_flag=True,
 input_path = click.Path(dir_okay=False, allow_dash=True)
 _KIN = Kinematics()
 _ROUTING = [
-    click.option("--schedule", type=click.Choice(MODES), default="pipelined", show_default=True,
+    click.option("--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
                  help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as "
                       "the parent is in place."),
     click.option("--routes/--no-routes", default=False, show_default=True,
@@ -212,6 +210,8 @@ def check(plan_file, output):
     Prints a smores.check/1 report; exits 1 and names the first violation on stderr if there is one.
     """
     doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    from .checking import check_plan
+
     plan = _core(docs.read_plan, doc, sources={"topology": src})
     violations = check_plan(plan)
     _emit(docs.check_document(violations), output)

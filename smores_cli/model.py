@@ -37,7 +37,11 @@ __all__ = [
     "Kinematics",
     "ScheduledAction",
     "Choreography",
+    "SCHEDULES",
 ]
+
+SCHEDULES = ("pipelined", "paper")
+"""Schedule modes of a choreography: Algorithm 2 as in the paper, or pipelined."""
 
 ModuleId = Union[int, str]
 

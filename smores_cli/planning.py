@@ -10,8 +10,6 @@ is never produced.
 from __future__ import annotations
 
 from .assignment import assign
-from .checking import first_violation
-from .choreography import choreograph
 from .errors import PlanningError
 from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .sequencing import sequence
@@ -39,6 +37,9 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
     PlanningError
         If no schedule is found, or (a bug) the routes fail the safety check.
     """
+    from .checking import first_violation  # routing imports are kept off the plain planning path
+    from .choreography import choreograph
+
     routed = choreograph(sequenced, kinematics, schedule)
     violation = first_violation(routed)
     if violation is not None:

@@ -98,9 +98,9 @@ def test_random_trees_get_a_safe_plan_or_a_clear_refusal(n, seed, mode):
 
 def test_a_broken_plan_is_never_returned(monkeypatch):
     # if the router ever produced a colliding plan, the built-in check refuses it
-    from smores_cli import planning
+    from smores_cli import choreography
 
-    original = planning.choreograph
+    original = choreography.choreograph
 
     def colliding(p, kin, mode):
         routed = original(p, kin, mode)
@@ -109,6 +109,6 @@ def test_a_broken_plan_is_never_returned(monkeypatch):
         routes[a] = np.vstack([routes[a], [[routes[a][-1, 0] + 100, *routes[b][-1, 1:]]]])
         return dataclasses.replace(routed, choreography=dataclasses.replace(routed.choreography, routes=routes))
 
-    monkeypatch.setattr(planning, "choreograph", colliding)
+    monkeypatch.setattr(choreography, "choreograph", colliding)
     with pytest.raises(PlanningError, match="safety check"):
         plan(*load_task("holonomic-vehicle"), routes=True)
