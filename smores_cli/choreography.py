@@ -79,8 +79,21 @@ def _axis_of(theta: float) -> int:
 
 
 def _join(res, grid, agents_init, root_nodes, kin, width, step):
-    """Stage 1: every entity to its own grid node, collision-free, in two slots."""
-    r_max = grid.cell * math.sqrt(8)  # two rings of nodes
+    """Stage 1: every entity to its own grid node, collision-free, in two slots.
+
+    First with the corners of the cell each stands in (short slots); if one
+    cannot join that way, again with up to three rings of nodes (longer slots).
+    """
+    idle = dict(res.idle)
+    try:
+        return _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings=1)
+    except PlanningError:
+        res.idle = idle
+        return _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings=3)
+
+
+def _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings):
+    r_max = grid.cell * math.sqrt(2) * rings
     slot_steps = math.ceil(((math.pi / 2 + math.pi / 4) / kin.turn_rate + r_max / kin.speed) / step - 1e-9)
     k_join = 2 * slot_steps
     ids = list(agents_init)
@@ -90,9 +103,9 @@ def _join(res, grid, agents_init, root_nodes, kin, width, step):
     for idx, e in enumerate(ids):
         x, y, th = agents_init[e]
         best = None
-        for rings in (1, 2):
+        for ring in range(1, rings + 1):
             cands = sorted(((math.hypot(n[0] * grid.cell - x, n[1] * grid.cell - y), slot, n)
-                            for n in grid.nearest(x, y, rings) for slot in (0, 1)))
+                            for n in grid.nearest(x, y, ring) for slot in (0, 1)))
             for _, slot, node in cands:
                 if node in taken:
                     continue
