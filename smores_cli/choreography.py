@@ -334,7 +334,6 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     order = _priority(plan, deps, docks, agents, grid, mode, group_of)
     dock_end = {m_tau: 0}
     timing = {}
-    group_end = {}
     for m in order:
         d = docks[m]
         ag = agents[m]
@@ -358,8 +357,8 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
             res.last_idle_blocker = None
             try:
                 if act.helper is None:
-                    timing[m] = _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width,
-                                                local_target) + (None, None)
+                    timing[m] = _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps,
+                                                width) + (None, None)
                 else:
                     timing[m] = _route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step,
                                                        turn_steps, pair_turn_steps, width, zone)
@@ -374,7 +373,6 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
                     _clear_zone(res, grid, {blocker: agents[blocker]}, zone | lane, agents[blocker].free_from,
                                 turn_steps, step, agents, strict=False)
         dock_end[m] = timing[m][3]
-        group_end[group_of[m]] = max(group_end.get(group_of[m], 0), dock_end[m])
 
     routes = {}
     for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids):
@@ -527,7 +525,7 @@ def _shift(track: np.ndarray, dt: float) -> np.ndarray:
     return track + np.array([dt, 0.0, 0.0, 0.0])
 
 
-def _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width, local_target):
+def _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps, width):
     """Stages 3-4 for one module; returns (start s, approach s, docked s, docked step)."""
     placed_nodes, placed_edges = footprint(grid, [d.target[:2]], width)
     lane_nodes, lane_edges = footprint(grid, d.lane, width)
@@ -554,17 +552,17 @@ def _route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps
             shapes[key] = (tb.array(), t_approach, tb.t, math.ceil(tb.t / step - 1e-9))
         return shapes[key]
 
-    def fits(k):
-        theta = _heading_after(found_path[0], ag.track.pose[2])
-        shape, _, _, n_steps = phase_shape(theta)
-        why = res.piece_conflict(m, _shift(shape, k * step), lane_nodes, lane_edges, k, k + n_steps, step)
-        return why or res.unused_from(placed_nodes | placed_edges, k + n_steps, m)
-
     found_path = [None]
 
     def reach_tracked(until):
         found_path[0] = reach(until)
         return found_path[0]
+
+    def fits(k):
+        theta = _heading_after(found_path[0], ag.track.pose[2])
+        shape, _, _, n_steps = phase_shape(theta)
+        why = res.piece_conflict(m, _shift(shape, k * step), lane_nodes, lane_edges, k, k + n_steps, step)
+        return why or res.unused_from(placed_nodes | placed_edges, k + n_steps, m)
 
     found = _earliest(reach_tracked, lambda k: res.node_free(d.staging_node, k, m), fits, k_ready)
     if found is None:
