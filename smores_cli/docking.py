@@ -89,7 +89,8 @@ def earliest(reach, wait_ok, fits, k_from: int, tries: int = 400, replans: int =
     possible (``until=None``) or in time to wait there until step ``until``;
     ``wait_ok(k)`` says whether the node is free at step k; ``fits(k)`` is
     ``True`` if the piece can start at step k, ``"never"`` if it cannot at
-    any later step either, anything else to try the next step.  This is the *Wait* strategy of
+    any later step either, a step number to try from there, anything else to
+    try the next step.  This is the *Wait* strategy of
     prioritized planning; a blocked wait triggers a new route (*Avoid*).
     """
     path = reach(None)
@@ -114,7 +115,7 @@ def earliest(reach, wait_ok, fits, k_from: int, tries: int = 400, replans: int =
             return path, k
         if verdict == "never":
             return None
-        k += 1
+        k = verdict if isinstance(verdict, int) and not isinstance(verdict, bool) and verdict > k else k + 1
     return None
 
 
@@ -219,7 +220,10 @@ def route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps,
         theta = heading_after(found_path[0], ag.track.pose[2])
         shape, _, _, n_steps = phase_shape(theta)
         why = res.piece_conflict(m, shift(shape, k * step), lane_nodes, lane_edges, k, k + n_steps, step)
-        return why or res.unused_from(placed_nodes | placed_edges, k + n_steps, m)
+        if why:
+            return why
+        last = res.last_used_by_others(placed_nodes | placed_edges, m)
+        return True if last < k + n_steps else last + 1 - n_steps
 
     found = earliest(reach_tracked, lambda k: res.node_free(d.staging_node, k, m), fits, k_ready)
     if found is None:

@@ -228,8 +228,11 @@ def carry_and_deliver(res, grid, pair, hid, m, d, pick, heading, k_carry, k_read
         tracks, (nodes, edges), _, t_docked, n_steps, park = shape
         k_docked = k + math.ceil(t_docked / step - 1e-9)
         why = res.piece_conflict(pair, [shift(t, k * step) for t in tracks], nodes, edges, k, k + n_steps, step)
-        return why or (res.unused_from(placed_nodes | placed_edges, k_docked, m)
-                       and res.unused_from([park], k + n_steps, hid))
+        if why:
+            return why
+        need = max(res.last_used_by_others(placed_nodes | placed_edges, m) + 1 - (k_docked - k),
+                   res.last_used_by_others([park], hid) + 1 - n_steps)
+        return True if need <= k else need
 
     def wait_ok(k):
         return pair_wait_free(res, pair, stage_node, c_path[0][-1][2], k)

@@ -170,6 +170,15 @@ class Reservations:
         if last is None or last[0] < k:
             self.last_use[key] = (k, owner)
 
+    def last_used_by_others(self, keys, owner) -> int:
+        """The last step anyone but ``owner`` holds any of ``keys`` (-1 if none)."""
+        last = -1
+        for key in keys:
+            held = self.last_use.get(key)
+            if held is not None and not _mine(held[1], owner):
+                last = max(last, held[0])
+        return last
+
     def unused_from(self, keys, k, owner) -> bool:
         """True if no one else holds any of ``keys`` (nodes or edges) at step ``k`` or later."""
         for key in keys:
