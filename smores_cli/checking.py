@@ -310,31 +310,26 @@ def _route_rows(ctx: _Context, e) -> list:
 
 def _check_start(ctx: _Context) -> list:
     """Each route's first row is the entity's pose on the floor (Sec. 4.2)."""
-    out = []
-    for e in ctx.ids:
-        if e not in ctx.shaped:
-            continue
-        row, want = ctx.shaped[e][0], ctx.initial[e]
-        dist, turn = _pose_gap(row[1:], want)
-        if not (dist <= ctx.pose_tol and turn <= ctx.pose_tol):
-            out.append(Violation("start", f"{ctx.label(e)} starts at {_fmt_pose(row[1:])} but stands at "
-                                          f"{_fmt_pose(want)} on the floor ({dist:.4g} m, {turn:.4g} rad off)",
-                                 (e,), float(row[0]) if math.isfinite(row[0]) else None))
-    return out
+    return _pose_rule(ctx, ctx.ids, ctx.initial, 0, "start", "starts at {got} but stands at {want} on the floor")
 
 
 def _check_end(ctx: _Context) -> list:
     """Each module's last row is its target pose (Sec. 5.1); helpers park anywhere."""
+    return _pose_rule(ctx, ctx.modules, ctx.targets, -1, "end", "ends at {got}, not at its target {want}")
+
+
+def _pose_rule(ctx: _Context, ids, wanted: dict, row_index: int, kind: str, phrase: str) -> list:
+    """Row ``row_index`` of each route in ``ids`` must be the pose in ``wanted`` (within the pose tolerance)."""
     out = []
-    for m in ctx.modules:
-        if m not in ctx.shaped or m not in ctx.targets:
+    for e in ids:
+        if e not in ctx.shaped or e not in wanted:
             continue
-        row, want = ctx.shaped[m][-1], ctx.targets[m]
+        row, want = ctx.shaped[e][row_index], wanted[e]
         dist, turn = _pose_gap(row[1:], want)
         if not (dist <= ctx.pose_tol and turn <= ctx.pose_tol):
-            out.append(Violation("end", f"{ctx.label(m)} ends at {_fmt_pose(row[1:])}, not at its target "
-                                        f"{_fmt_pose(want)} ({dist:.4g} m, {turn:.4g} rad off)",
-                                 (m,), float(row[0]) if math.isfinite(row[0]) else None))
+            said = phrase.format(got=_fmt_pose(row[1:]), want=_fmt_pose(want))
+            out.append(Violation(kind, f"{ctx.label(e)} {said} ({dist:.4g} m, {turn:.4g} rad off)",
+                                 (e,), float(row[0]) if math.isfinite(row[0]) else None))
     return out
 
 

@@ -39,20 +39,20 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .docking import Agent, Dock, axis_heading, axis_of, clear_zone, route_and_dock
+from .docking import Agent, Dock, axis_heading, axis_of, clear_zone, nearest_heading, route_and_dock
 from .errors import InputError, PlanningError
 from .geometry import compose, relative
 from .helping import helper_sweep, pair_turn_rate, route_and_dock_helped
 from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
 from .motion import TrackBuilder, min_distance
-from .routing import Grid, Reservations, footprint, footprint_of
+from .routing import Grid, Reservations, footprint, footprint_of, polyline_distance
 
 __all__ = ["MODES", "choreograph"]
 
 MODES = SCHEDULES
 
 
-def _join(res, grid, agents_init, root_nodes, kin, width, step):
+def _join(res, grid, agents_init, root_nodes, root_track, kin, width, step):
     """Stage 1: every entity to its own grid node, collision-free, in two slots.
 
     First with the corners of the cell each stands in (short slots); if one
@@ -60,13 +60,13 @@ def _join(res, grid, agents_init, root_nodes, kin, width, step):
     """
     idle = dict(res.idle)
     try:
-        return _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings=1)
+        return _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings=1)
     except PlanningError:
         res.idle = idle
-        return _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings=3)
+        return _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings=3)
 
 
-def _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings):
+def _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings):
     r_max = grid.cell * math.sqrt(2) * rings
     slot_steps = math.ceil(((math.pi / 2 + math.pi / 4) / kin.turn_rate + r_max / kin.speed) / step - 1e-9)
     k_join = 2 * slot_steps
@@ -92,8 +92,7 @@ def _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings):
                 tb.wait_until(k_join * step)
                 track = tb.array()
                 others = [chosen[ids[j]] for j in near[idx] if ids[j] in chosen]
-                if res.piece_fits(e, track, set(), set(), 0, 0, step) and all(
-                        _clear(track, o, width) for o in others) and _clear_of_root(track, res, width):
+                if _apart(track, root_track, width) and all(_apart(track, o, width) for o in others):
                     best = (node, tb, track)
                     break
             if best:
@@ -109,13 +108,9 @@ def _join_within(res, grid, agents_init, root_nodes, kin, width, step, rings):
     return agents, k_join
 
 
-def _clear(a, b, width) -> bool:
+def _apart(a, b, width) -> bool:
+    """Two tracks never closer than ``width`` (m)."""
     return min_distance(a, b)[0] >= width - 1e-9
-
-
-def _clear_of_root(track, res, width) -> bool:
-    root_track = res.tracks[0][1][0]
-    return _clear(track, root_track, width)
 
 
 def _dock_geometry(plan, local_targets, grid, width, kin, forbidden=None) -> dict:
@@ -149,7 +144,7 @@ def _dock_geometry(plan, local_targets, grid, width, kin, forbidden=None) -> dic
                 lane = np.array([g_xy, s, t[:2]])
                 reach = float(np.linalg.norm(g_xy - s)) + kin.cell + width
                 near = {ids[i] for i in tree.query_ball_point(s, reach)} - {act.module}
-                hit = [m for m in near if _lane_distance(lane, local_targets[m][:2]) < width - 1e-9]
+                hit = [m for m in near if polyline_distance(lane, local_targets[m][:2]) < width - 1e-9]
                 if any(m in ancestors for m in hit):
                     continue
                 key = (len(hit), float(np.linalg.norm(g_xy - s)), node)
@@ -161,16 +156,6 @@ def _dock_geometry(plan, local_targets, grid, width, kin, forbidden=None) -> dic
             _, node, lane, blocks = best
             docks[act.module] = Dock(act.module, act.to, node, lane, t, blocks)
     return docks
-
-
-def _lane_distance(lane, point) -> float:
-    best = math.inf
-    for a, b in zip(lane[:-1], lane[1:]):
-        ab = b - a
-        ll = float(ab @ ab)
-        s = 0.0 if ll == 0 else min(1.0, max(0.0, float((point - a) @ ab) / ll))
-        best = min(best, float(np.linalg.norm(point - (a + s * ab))))
-    return best
 
 
 def _dependencies(plan, docks, root_module) -> nx.DiGraph:
@@ -264,7 +249,7 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     res.hold_piece(m_tau, root_track, root_nodes, root_edges, 0, 0, forever=True)
 
     movers = {e: p for e, p in local_init.items() if e != m_tau}
-    agents, k_join = _join(res, grid, movers, root_nodes, kin, width, step)
+    agents, k_join = _join(res, grid, movers, root_nodes, root_track, kin, width, step)
 
     docks, deps = _docking_order(plan, local_target, grid, width, kin, m_tau)
 
@@ -321,22 +306,8 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
                                 turn_steps, step, agents, strict=False)
         dock_end[m] = timing[m][3]
 
-    routes = {}
-    for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids):
-        if e == m_tau:
-            rows = np.array([[0.0, *local_init[e][:2], 0.0]])
-        else:
-            rows = agents[e].track.array()
-        world = compose(base, rows[:, 1:4])
-        world[:, 2] = rows[:, 2 + 1] + base[2]
-        out = np.column_stack([rows[:, 0], world])
-        pose0 = a.floor.modules.pose(e) if e in local_target else a.floor.helpers.pose(e)
-        out[0, 1:] = pose0
-        if e in local_target:
-            tgt = a.targets.pose(e)
-            out[-1, 1:3] = tgt[:2]
-            out[-1, 3] = out[-1, 3] + ((tgt[2] - out[-1, 3] + math.pi) % (2 * math.pi) - math.pi)
-        routes[e] = out
+    routes = {e: _world_route(a, e, root_track if e == m_tau else agents[e].track.array(), base)
+              for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
     schedule = []
     for g in plan.groups:
         for act in g.actions:
@@ -345,6 +316,19 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     makespan = max((s.docked for s in schedule), default=0.0)
     return replace(plan, choreography=Choreography(routes=routes, schedule=tuple(schedule), makespan=makespan,
                                                    kinematics=kin, mode=mode))
+
+
+def _world_route(a, e, rows: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """A track planned in m_tau's frame as world-frame route rows, pinned exactly to the entity's floor
+    pose at the start and (modules) its target pose at the end; headings stay unwrapped."""
+    out = np.column_stack([rows[:, 0], compose(base, rows[:, 1:4])])
+    out[:, 3] = rows[:, 3] + base[2]
+    out[0, 1:] = a.floor.modules.pose(e) if e in a.floor.modules.ids else a.floor.helpers.pose(e)
+    if e in a.targets.ids:
+        target = a.targets.pose(e)
+        out[-1, 1:3] = target[:2]
+        out[-1, 3] = nearest_heading(out[-1, 3], target[2])
+    return out
 
 
 def _travel_steps(agents, act, d, grid, turn_steps) -> int:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PlanningError
+from .geometry import wrap_angle
 from .model import id_key
 from .motion import TrackBuilder
 from .routing import footprint, route_agent
@@ -79,7 +80,8 @@ def heading_after(path, theta):
 
 
 def nearest_heading(theta, target):
-    return theta + ((target - theta + math.pi) % (2 * math.pi) - math.pi)
+    """The heading equal to ``target`` modulo 2 pi that is nearest ``theta`` (both rad)."""
+    return theta + float(wrap_angle(target - theta))
 
 
 def earliest(reach, wait_ok, fits, k_from: int, tries: int = 400, replans: int = 6):
@@ -240,8 +242,7 @@ def route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps,
     for q in range(path[-1][0], k_dock):
         res.hold(m, q, d.staging_node)
     ag.track.wait_until(k_dock * step)
-    for row in phase[1:]:
-        ag.track._push(*row)
+    ag.track.extend(phase)
     res.hold_piece(m, phase, lane_nodes, lane_edges, k_dock, k_end)
     res.hold_piece(m, phase[-1:], placed_nodes, placed_edges, k_end, k_end, forever=True)
     start = first if first is not None else k_dock * step

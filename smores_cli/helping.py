@@ -142,8 +142,7 @@ def route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step
             ma.track.turn_to(theta_m, (abs(q) * math.pi / 2) / (turn_m * step))
         ma.track.wait_until(k_pick * step)
         for tb, tr in zip((ha.track, ma.track), pickup_tracks):
-            for row in tr[1:]:
-                tb._push(*row)
+            tb.extend(tr)
         res.hold_piece(pair, pickup_tracks, p_nodes, p_edges, k_pick, k_carry)
         live = PairBuilder(ha.track, ma.track, width)
         follow_pair(live, c_path, step, pair_turn_steps, grid.cell, res, pair)
@@ -151,8 +150,7 @@ def route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step
         hold_pair(res, pair, stage_node, stage_heading, "wait", k_arrive, k_deliver - k_arrive)
         live.wait_until(k_deliver * step)
         for tb, tr in zip((ha.track, ma.track), deliver):
-            for row in tr[1:]:
-                tb._push(*row)
+            tb.extend(tr)
         res.hold_piece(pair, deliver, d_nodes, d_edges, k_deliver, k_end)
         k_docked = math.ceil(t_docked / step - 1e-9)
         placed_nodes, placed_edges = footprint(grid, [d.target[:2]], width)

@@ -55,6 +55,11 @@ class TrackBuilder:
                 return
         self.rows.append([float(t), float(x), float(y), float(theta)])
 
+    def extend(self, rows):
+        """Continue with the rows of a piece planned apart (its first row is where this track stands)."""
+        for row in rows[1:]:
+            self._push(*row)
+
     def wait_until(self, t: float):
         """Stand still until time ``t``."""
         _, x, y, th = self.rows[-1]

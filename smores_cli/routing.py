@@ -34,7 +34,8 @@ import numpy as np
 
 from .motion import min_distance
 
-__all__ = ["Grid", "Reservations", "route_agent", "route_pair", "footprint", "footprint_of", "DIRS"]
+__all__ = ["Grid", "Reservations", "route_agent", "route_pair", "footprint", "footprint_of", "polyline_distance",
+           "DIRS"]
 
 
 class Grid:
@@ -67,6 +68,13 @@ def _segment_distance(p, a, b):
     t = np.clip(t, 0, 1)
     closest = a[None] + t[..., None] * ab[None]
     return np.linalg.norm(p[:, None, :] - closest, axis=2)
+
+
+def polyline_distance(polyline: np.ndarray, point) -> float:
+    """Distance (m) from ``point`` to the polyline through the rows of ``polyline`` (k >= 1, 2)."""
+    pts = np.atleast_2d(np.asarray(polyline, dtype=float))
+    a, b = (pts[:-1], pts[1:]) if len(pts) > 1 else (pts, pts)
+    return float(_segment_distance(np.asarray(point, dtype=float).reshape(1, 2), a, b).min())
 
 
 def _cross(o, a, b):
