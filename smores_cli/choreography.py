@@ -1,210 +1,602 @@
 """The timed docking choreography of a plan: routes and schedule (Sec. 5.2-5.3, 6).
 
-Every module's trajectory from where it stands to docked, in four stages:
+Every module's trajectory from where it stands to docked:
 
-1. **Join the grid.**  The routing grid (cells of ``Kinematics.cell``, 10 cm
-   in Sec. 6) is aligned with and centred on m_tau.  Each free module (and
-   helper) turns towards a nearby node, drives there and turns to a grid axis,
-   in one of two time slots, so that no two join legs come closer than w.
-2. **Clear the way.**  Modules standing where docking will happen (target
-   spots, staging cells, approach lanes) move out first - the clearance moves
-   the paper notes in Sec. 6.4.
-3. **Navigate** to the staging node (Sec. 5.3.1) by prioritized space-time A*
-   on the grid (:mod:`smores_cli.routing`).
-4. **Dock** (Sec. 5.3.2-5.3.3): from the staging node drive to the staging
-   point one cell out along the target face's normal, turn to the target
-   heading (the pose adjustment that Eq. 6 performs in closed loop, planned
-   here as its ideal outcome: y' = theta' = 0), then approach straight along
-   the normal with the heading held, and wait ``dock_time`` for the EP-Faces.
+1. **Join the grid** (:mod:`smores_cli.joining`).  The routing grid (cells of
+   ``Kinematics.cell``, 10 cm in Sec. 6) is aligned with and centred on m_tau;
+   each free module and helper drives a short collision-free leg to a node.
+2. **Order the docks** (:mod:`smores_cli.assembly_order`): an assembly order in
+   which every staging node is reachable and every approach lane is open, the
+   staging node of each action, and the lane-blocking dependencies.
+3. **Route** each action in that order by prioritized planning (Silver 2005;
+   Binder et al. 2019) on a space-time reservation table
+   (:mod:`smores_cli.spacetime`): the earliest window in which the action's
+   footprint (every node within ``sqrt(w^2 + c^2/4)`` of its manoeuvre) is
+   free is found, the module (and its helper) are routed by A* to their staging
+   nodes to arrive by then, and the footprint is held for the window.  Idle
+   modules standing where a footprint falls, or in the way of a route, are
+   first sent to parking nodes out of the build zone (*push*); a route that
+   cannot be found at the first window is tried at later ones (*wait*) before
+   the plan fails with an error naming the module.
+4. **Dock** (Sec. 5.3.2-5.3.3, :mod:`smores_cli.staging`): staging node ->
+   staging point one cell out along the face normal, turn to the target
+   heading (the ideal outcome y' = theta' = 0 of the Eq. 6 pose adjustment),
+   straight approach with the heading held at ``approach_speed``, and
+   ``dock_time`` for the EP-Faces.  A LEFT/RIGHT dock is pushed home by the
+   helper that can be there first.
 
-Schedules.  ``paper`` runs Algorithm 2's groups one after another: a group's
-modules start moving once the previous group has docked.  ``pipelined`` (the
-default) lets every module travel as early as it can and dock as soon as its
-parent is in place; both keep the rule that the root's LEFT/RIGHT docks finish
-before its TOP/BOTTOM docks begin.  A target that lies in another action's
-approach lane must be placed after it: such *blocking* pairs are extra
-sequencing constraints; if they contradict the tree order the plan fails with
-an error naming the modules.
-
-This module orders the actions; :mod:`smores_cli.docking` routes and docks one
-module, :mod:`smores_cli.helping` the actions a helper carries.
+Schedules.  ``paper`` keeps Algorithm 2's groups: a group's modules leave for
+their docks once the previous group is docked.  ``pipelined`` (the default)
+lets every module travel early and dock as soon as its parent is in place.
+Both keep the root's LEFT/RIGHT docks before its TOP/BOTTOM approaches.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import replace
 
-import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .docking import Agent, Dock, axis_heading, axis_of, clear_zone, nearest_heading, route_and_dock
+from .assembly_order import docking_order
 from .errors import InputError, PlanningError
-from .geometry import compose, relative
-from .helping import helper_sweep, pair_turn_rate, route_and_dock_helped
+from .geometry import compose, relative, wrap_angle
+from .joining import axis_heading, axis_of, join_grid
 from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
-from .motion import TrackBuilder, min_distance
-from .routing import Grid, Reservations, footprint, footprint_of, polyline_distance
+from .motion import TrackBuilder
+from .spacetime import Grid, Reservations, clearance_radius, point_path_distance, search
 
 __all__ = ["MODES", "choreograph"]
 
 MODES = SCHEDULES
+_MARGIN = 8  # grid cells beyond every start and target
 
 
-def _join(res, grid, agents_init, root_nodes, root_track, kin, width, step):
-    """Stage 1: every entity to its own grid node, collision-free, in two slots.
-
-    First with the corners of the cell each stands in (short slots); if one
-    cannot join that way, again with up to three rings of nodes (longer slots).
-    """
-    idle = dict(res.idle)
-    try:
-        return _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings=1)
-    except PlanningError:
-        res.idle = idle
-        return _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings=3)
+def nearest_heading(theta: float, target: float) -> float:
+    """The heading equal to ``target`` modulo 2 pi nearest ``theta`` (both rad)."""
+    return theta + float(wrap_angle(target - theta))
 
 
-def _join_within(res, grid, agents_init, root_nodes, root_track, kin, width, step, rings):
-    r_max = grid.cell * math.sqrt(2) * rings
-    slot_steps = math.ceil(((math.pi / 2 + math.pi / 4) / kin.turn_rate + r_max / kin.speed) / step - 1e-9)
-    k_join = 2 * slot_steps
-    ids = list(agents_init)
-    xy = np.array([agents_init[e][:2] for e in ids]).reshape(-1, 2)
-    near = cKDTree(xy).query_ball_point(xy, r=2 * r_max + width) if len(ids) else []
-    chosen, taken, agents = {}, set(root_nodes), {}
-    for idx, e in enumerate(ids):
-        x, y, th = agents_init[e]
-        best = None
-        for ring in range(1, rings + 1):
-            cands = sorted(((math.hypot(n[0] * grid.cell - x, n[1] * grid.cell - y), slot, n)
-                            for n in grid.nearest(x, y, ring) for slot in (0, 1)))
-            for _, slot, node in cands:
-                if node in taken:
-                    continue
-                tb = TrackBuilder(0.0, x, y, th)
-                tb.wait_until(slot * slot_steps * step)
-                nx_, ny_ = grid.xy(node)
-                tb.face_towards(nx_, ny_, kin.turn_rate)
-                tb.drive_to(nx_, ny_, kin.speed)
-                tb.turn_to(axis_heading(tb.pose[2]), kin.turn_rate)
-                tb.wait_until(k_join * step)
-                track = tb.array()
-                others = [chosen[ids[j]] for j in near[idx] if ids[j] in chosen]
-                if _apart(track, root_track, width) and all(_apart(track, o, width) for o in others):
-                    best = (node, tb, track)
-                    break
-            if best:
-                break
-        if best is None:
-            raise PlanningError(f"module {e!r} cannot join the routing grid without coming closer than "
-                                f"{width} m to another module", field="modules", subject="poses")
-        node, tb, track = best
-        chosen[e] = track
-        taken.add(node)
-        agents[e] = Agent(node=node, axis=axis_of(tb.pose[2]), free_from=k_join, track=tb)
-        res.idle[node] = (e, grid.xy(node), 0)
-    return agents, k_join
+class _Entity:
+    """Where a module or helper stands on the grid and its track so far."""
+
+    def __init__(self, node, axis, since, track):
+        self.node, self.axis, self.since, self.track = node, axis, since, track
 
 
-def _apart(a, b, width) -> bool:
-    """Two tracks never closer than ``width`` (m)."""
-    return min_distance(a, b)[0] >= width - 1e-9
+class _Planner:
+    def __init__(self, plan: Plan, kin: Kinematics, mode: str, progress=None):
+        a = plan.assignment
+        self.plan, self.kin, self.mode, self.progress = plan, kin, mode, progress
+        self.width = w = a.unfolding.topology.module_width
+        self.tau = kin.cell / kin.speed
+        self.turn_steps = max(1, math.ceil((math.pi / 2) / kin.turn_rate / self.tau - 1e-9))
+        self.r = clearance_radius(w, kin.cell)
+        self.root = a.root_module
+        self.base = a.targets.pose(self.root)
+        self.init = {m: relative(self.base, a.floor.modules.pose(m))[0] for m in a.floor.modules.ids}
+        self.init.update({h: relative(self.base, a.floor.helpers.pose(h))[0] for h in a.floor.helpers.ids})
+        self.target = {m: relative(self.base, a.targets.pose(m))[0] for m in a.floor.modules.ids}
+        self.target[self.root] = np.zeros(3)
+        self.helpers = sorted(a.floor.helpers.ids, key=id_key)
+        self.actions = {act.module: act for g in plan.groups for act in g.actions}
+        self.group_of = {act.module: i for i, g in enumerate(plan.groups) for act in g.actions}
+        pts = np.array([p[:2] for p in list(self.init.values()) + list(self.target.values())])
+        lo = np.floor(pts.min(axis=0) / kin.cell).astype(int) - _MARGIN
+        hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
+        self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
 
+    # -- set-up ---------------------------------------------------------------------------------------
+    def prepare(self):
+        grid, kin, w = self.grid, self.kin, self.width
+        acts = [self.actions[m] for m in self.actions]
+        if any(act.helper is not None for act in acts) and not self.helpers:
+            need = next(act.module for act in acts if act.helper is not None)
+            raise PlanningError(f"module {need!r} docks with a LEFT/RIGHT face and needs a helper, but the floor has "
+                                "none", field="helpers", subject="poses")
+        self.order = docking_order(self.target, acts, self.root, grid, w, kin.cell,
+                                   self.group_of if self.mode == "paper" else None)
+        self.phases, self.phase_nodes, self.footprint, self.structure = {}, {}, {}, {}
+        for m, lane in self.order.lanes.items():
+            self.phases[m] = _phase_paths(lane, grid, w, kin.cell)
+            self.phase_nodes[m] = [grid.near_path(p, self.r) for p in self.phases[m]]
+            self.footprint[m] = set().union(*self.phase_nodes[m])
+            self.structure[m] = set(grid.near(lane.target[0], lane.target[1], self.r))
+        self.zone = set().union(*self.footprint.values()) if self.footprint else set()
+        self.future_count = {}
+        for nodes in self.structure.values():
+            for n in nodes:
+                self.future_count[n] = self.future_count.get(n, 0) + 1
+        self.future = set(self.future_count)
+        tokens = _conflicts(self.phases, w)
+        base = grid.size
+        for i, ((u, pu), (v, pv)) in enumerate(tokens):
+            self.phase_nodes[u][pu].add(base + i)
+            self.phase_nodes[v][pv].add(base + i)
+        self.res = Reservations(grid.size + len(tokens))
+        root_nodes = set(grid.near(0.0, 0.0, self.r))
+        self.res.add_structure(root_nodes, 0)
+        starts = {e: p for e, p in self.init.items() if e != self.root}
+        tracks, nodes, t_join = join_grid(starts, grid, kin, w, root_nodes)
+        self.k_join = math.ceil(t_join / self.tau - 1e-9)
+        self.ent = {}
+        for e in sorted(starts, key=id_key):
+            tb = tracks[e]
+            self.ent[e] = _Entity(nodes[e], axis_of(tb.pose[2]), self.k_join, tb)
+            self.res.set_idle(e, nodes[e], self.k_join)
+        enclosed = _enclosed(grid, self.target, self.r)
+        for e in sorted(self.ent, key=id_key):
+            if self.ent[e].node in enclosed:
+                self.evacuate(e, set())
 
-def _dock_geometry(plan, local_targets, grid, width, kin, forbidden=None) -> dict:
-    """Staging node, approach lane and blocking targets of every action (Sec. 5.3).
+    # -- moving idle entities out of the way ------------------------------------------------------------
+    def follow(self, e, path, hold: bool = True):
+        """Append a grid path (states from :func:`search`) to ``e``'s track (and hold its nodes)."""
+        ent, res, grid, tau = self.ent[e], self.res, self.grid, self.tau
+        tb = ent.track
+        first = None
+        for (k1, n1, a1), (k2, n2, a2) in zip(path[:-1], path[1:]):
+            if hold:
+                res.hold(n1, k1, k2, (e,))
+            if n2 != n1:
+                if hold:
+                    res.hold(n2, k1, k2, (e,))
+                tb.wait_until(k1 * tau)
+                x, y = grid.xy(n2)
+                tb.goto(k2 * tau, x, y, tb.pose[2])
+                first = k1 if first is None else first
+            elif a2 != a1:
+                tb.wait_until(k1 * tau)
+                th = tb.pose[2]
+                tb.turn_to(min((th + math.pi / 2, th - math.pi / 2), key=abs), self.kin.turn_rate)
+                first = k1 if first is None else first
+        k, n, a = path[-1]
+        tb.wait_until(k * tau)
+        ent.node, ent.axis = n, a
+        return first
 
-    The lane is the polyline staging node -> staging point -> target.  Targets
-    of other modules closer than w to it must be placed after this action
-    (they *block* it); the staging node is chosen among nearby nodes to block
-    as few as possible, and never so that an ancestor (placed before) or a
-    module in ``forbidden[module]`` blocks it.
-    """
-    forbidden = forbidden or {}
-    ids = list(local_targets)
-    centres = np.array([local_targets[m][:2] for m in ids])
-    tree = cKDTree(centres)
-    parent = {act.module: act.to for g in plan.groups for act in g.actions}
-    docks = {}
-    for g in plan.groups:
-        for act in g.actions:
-            t = local_targets[act.module]
-            p = local_targets[act.to]
-            n = (t[:2] - p[:2]) / np.linalg.norm(t[:2] - p[:2])
-            s = t[:2] + kin.cell * n
-            ancestors, u = set(forbidden.get(act.module, ())), act.to
-            while u is not None:
-                ancestors.add(u)
-                u = parent.get(u)
-            best = None
-            for node in grid.nearest(s[0], s[1], rings=3):
-                g_xy = np.array(grid.xy(node))
-                lane = np.array([g_xy, s, t[:2]])
-                reach = float(np.linalg.norm(g_xy - s)) + kin.cell + width
-                near = {ids[i] for i in tree.query_ball_point(s, reach)} - {act.module}
-                hit = [m for m in near if polyline_distance(lane, local_targets[m][:2]) < width - 1e-9]
-                if any(m in ancestors for m in hit):
-                    continue
-                key = (len(hit), float(np.linalg.norm(g_xy - s)), node)
-                if best is None or key < best[0]:
-                    best = (key, node, lane, tuple(sorted(hit, key=id_key)))
-            if best is None:
-                raise PlanningError(f"no staging cell from which module {act.module!r} can approach {act.to!r} "
-                                    "without passing through modules placed before it", field="groups")
-            _, node, lane, blocks = best
-            docks[act.module] = Dock(act.module, act.to, node, lane, t, blocks)
-    return docks
-
-
-def _dependencies(plan, docks, root_module) -> nx.DiGraph:
-    """Edges u -> v: v may start its docking phase only once u is docked."""
-    deps = nx.DiGraph()
-    actions = [a for g in plan.groups for a in g.actions]
-    deps.add_nodes_from(a.module for a in actions)
-    root_sides = [a.module for a in actions if a.to == root_module and a.to_face.is_side]
-    for a in actions:
-        if a.to != root_module:
-            deps.add_edge(a.to, a.module, why="parent")
-        elif not a.to_face.is_side:
-            for s in root_sides:
-                deps.add_edge(s, a.module, why="root LEFT/RIGHT first")
-        for b in docks[a.module].blocks:
-            deps.add_edge(a.module, b, why="lane")
-    return deps
-
-
-def _docking_order(plan, local_targets, grid, width, kin, root_module):
-    """Lanes and dependencies without a cycle: where lanes block each other in a ring, re-choose the
-    staging cell of one of them so that it avoids the next (a few tries), else fail naming the modules."""
-    forbidden = {}
-    tried = set()
-    for _ in range(40):
-        docks = _dock_geometry(plan, local_targets, grid, width, kin, forbidden)
-        deps = _dependencies(plan, docks, root_module)
-        try:
-            cycle = nx.find_cycle(deps)
-        except nx.NetworkXNoCycle:
-            return docks, deps
-        lanes = [(u, v) for u, v in cycle if deps.edges[u, v]["why"] == "lane" and (u, v) not in tried]
-        for u, v in lanes:
-            tried.add((u, v))
-            trial = {**forbidden, u: forbidden.get(u, set()) | {v}}
-            try:
-                _dock_geometry(plan, local_targets, grid, width, kin, trial)
-            except PlanningError:
+    def evacuate(self, e, avoid: set) -> bool:
+        """Send idle ``e`` to the nearest parking node out of the build zone it can reach; False if none."""
+        res, grid = self.res, self.grid
+        ent = self.ent[e]
+        seen, queue, cands = {ent.node}, deque([ent.node]), []
+        while queue and len(cands) < 6:
+            u = queue.popleft()
+            for axis in (0, 1):
+                for sign in (1, -1):
+                    v = grid.step(u, axis, sign)
+                    if v is None or v in seen or v in res.structure:
+                        continue
+                    seen.add(v)
+                    queue.append(v)
+                    d = res.idle.get(v)
+                    if v not in self.zone and v not in avoid and (d is None or d[0] == e):
+                        cands.append(v)
+        for p in cands:
+            path = search(res, grid, e, ent.node, ent.axis, ent.since, p,
+                          lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
+            if path is None:
                 continue
-            forbidden = trial
-            break
+            res.clear_idle(e, path[0][0])
+            self.follow(e, path)
+            ent.since = path[-1][0]
+            res.set_idle(e, ent.node, ent.since)
+            return True
+        return False
+
+    def push_along(self, e, goal, owners) -> list:
+        """Idle entities on a shortest static path from ``e`` to ``goal``: move them away (Push)."""
+        res, grid = self.res, self.grid
+        start = self.ent[e].node
+        prev, queue = {start: None}, deque([start])
+        while queue:
+            u = queue.popleft()
+            if u == goal:
+                break
+            for axis in (0, 1):
+                for sign in (1, -1):
+                    v = grid.step(u, axis, sign)
+                    if v is not None and v not in prev and v not in res.structure:
+                        prev[v] = u
+                        queue.append(v)
+        if goal not in prev:
+            return []
+        path, u = [], goal
+        while u is not None:
+            path.append(u)
+            u = prev[u]
+        moved = []
+        for u in path:
+            d = res.idle.get(u)
+            if d is not None and d[0] not in owners and self.evacuate(d[0], set(path)):
+                moved.append(d[0])
+        return moved
+
+    # -- one action ---------------------------------------------------------------------------------------
+    def timeline(self, m, helper, k, t_ready):
+        """Step ranges in which each phase of an action may run if its window opens at step ``k``.
+
+        Every turn may take from no time to its longest (a quarter turn to face
+        the next point, a half turn to the target heading), so each phase gets
+        ``[earliest start, latest end]``; the reservations cover every timing
+        the manoeuvre can actually have.
+
+        Returns
+        -------
+        (steps, k_struct, k_end) : (list of (int, int), int, int)
+            Per phase its steps ``[k0, k1)``; the step from which the module is
+            structure; the step at which the whole action is over.
+        """
+        kin, lane, grid, w, tau = self.kin, self.order.lanes[m], self.grid, self.width, self.tau
+        c, om, v, va = kin.cell, kin.turn_rate, kin.speed, kin.approach_speed
+        q, half = (math.pi / 2) / om, math.pi / om
+        t0 = k * tau
+        leg = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v
+        s_lo, s_hi = t0 + leg, t0 + q + leg + half  # at S, turned to the target heading
+        if helper is None:
+            dock_hi = max(s_hi, t_ready) + c / va + kin.dock_time
+            spans = [(t0, s_hi), (s_lo, dock_hi)]
+            end_hi = dock_hi
         else:
-            names = ", ".join(repr(u) for u, _ in cycle)
-            raise PlanningError(f"no docking order exists: modules {names} block each other's approach lanes "
-                                "(each target lies in another's lane)", field="groups")
-    raise PlanningError("no docking order found: approach lanes keep blocking each other", field="groups")
+            h = lane.target[:2] + (w + 2 * c) * lane.normal
+            hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
+            at_h_lo, at_h_hi = s_lo + hleg, s_hi + q + hleg + half
+            pick_lo = at_h_lo + c / va + kin.dock_time
+            pick_hi = at_h_hi + c / va + kin.dock_time
+            push_lo, push_hi = max(pick_lo, t_ready), max(pick_hi, t_ready)
+            dock_lo = push_lo + c / va + kin.dock_time
+            dock_hi = push_hi + c / va + kin.dock_time
+            rel_lo, rel_hi = dock_lo + kin.dock_time, dock_hi + kin.dock_time
+            end_hi = rel_hi + 2 * c / v + q + hleg + q / 2
+            spans = [(t0, s_hi), (s_lo, dock_hi), (t0, at_h_hi), (at_h_lo, rel_hi), (rel_lo, end_hi)]
+        steps = [(math.floor(a / tau + 1e-9), math.ceil(b / tau - 1e-9)) for a, b in spans]
+        return steps, math.ceil(dock_hi / tau - 1e-9), math.ceil(end_hi / tau - 1e-9)
+
+    def window(self, m, helper, k_from, t_ready):
+        """Earliest step >= k_from at which every phase of the action finds its nodes free."""
+        res = self.res
+        owners = (m,) if helper is None else (m, helper)
+        phases = [sorted(n) for n in self.phase_nodes[m]]
+        struct = sorted(self.structure[m])
+        k = k_from
+        size = res.size
+        for _ in range(5000):
+            steps, k_struct, _ = self.timeline(m, helper, k, t_ready)
+            bad = None
+            for nodes, (k0, k1) in zip(phases, steps):
+                for node in nodes:
+                    table = res.busy if node < self.grid.size else res.offgrid
+                    for kk in range(k0, k1):
+                        v = table.get(kk * size + node)
+                        if v is not None and not any(o in v for o in owners):
+                            bad = kk - k0 + k  # the window must open later than this
+                            break
+                    if bad is not None:
+                        break
+                if bad is not None:
+                    break
+            if bad is None:
+                if all(res.forever_free(n, k_struct, owners) for n in struct):
+                    return k
+                k += 1
+            else:
+                k = max(k + 1, bad + 1)
+        raise PlanningError(f"module {m!r} finds no free window to dock to {self.actions[m].to!r}", field="groups")
+
+    def route_to(self, e, goal, k_w, m):
+        """A* for ``e`` to ``goal``, leaving just in time; returns (path, arrival)."""
+        res, ent = self.res, self.ent[e]
+        di, dj = self.grid.manhattan(ent.node, goal)
+        est = di + dj + 2 * self.turn_steps + 2
+        def accept(k):
+            return k >= k_w or res.open(goal, k, k_w, (e,))
+        best = None
+        allow = self.footprint[m]
+        for avoid in (self.future, None):  # keep off where later modules will dock, if possible
+            for k_dep in dict.fromkeys((max(ent.since, k_w - est), max(ent.since, k_w - 2 * est), ent.since)):
+                path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
+                              max_expansions=15000, avoid=avoid, allow=allow)
+                if path is not None and (best is None or path[-1][0] < best[-1][0]):
+                    best = path
+                if best is not None and best[-1][0] <= k_w:
+                    return best
+        return best
+
+    def dock(self, m):
+        kin, res, grid = self.kin, self.res, self.grid
+        act, lane = self.actions[m], self.order.lanes[m]
+        t_ready = max((self.docked[d] for d in self.order.before[m]), default=0.0)
+        k_barrier = 0
+        if self.mode == "paper":
+            g = self.group_of[m]
+            prev = [x for x, gi in self.group_of.items() if gi == g - 1]
+            k_barrier = math.ceil(max((self.docked[x] for x in prev), default=0.0) / self.tau - 1e-9)
+        helper = None
+        if act.helper is not None:
+            def eta(h):
+                di, dj = grid.manhattan(self.ent[h].node, lane.helper_node)
+                return (max(self.ent[h].since, k_barrier) + di + dj, id_key(h))
+            helper = min(self.helpers, key=eta)
+        owners = (m,) if helper is None else (m, helper)
+        for node in sorted(n for n in self.footprint[m] if n < grid.size):
+            d = res.idle.get(node)
+            if d is not None and d[0] not in owners and not self.evacuate(d[0], self.footprint[m]):
+                raise PlanningError(f"{d[0]!r} stands where module {m!r} docks to {act.to!r} and finds no way out "
+                                    "of the build zone", field="groups")
+        movers = [m] if helper is None else [m, helper]
+        k_min = max([self.ent[e].since for e in movers] + [k_barrier, self.k_join])
+        pre = self.timeline(m, helper, 0, 0.0)[1]
+        k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
+        pushed, flip, tried_flip = 0, False, False
+        # a helper standing where the module docks must get out of the way first
+        stuck_helper = helper is not None and self.ent[helper].node in self.footprint[m]
+        for attempt in range(12):
+            k_w = self.window(m, helper, k_from, t_ready)
+            paths, held, problem = {}, [], None
+            legs = list(zip(movers, (lane.node, lane.helper_node)))
+            if flip or stuck_helper:
+                legs.reverse()
+            for e, goal in legs:
+                self.ent_since_floor(e, k_barrier)
+                path = self.route_to(e, goal, k_w, m)
+                if path is None:
+                    problem = ("blocked", e, goal)
+                    break
+                if path[-1][0] > k_w:
+                    problem = ("late", path[-1][0])
+                    break
+                paths[e] = path
+                held.append(self.hold_path(e, path, k_w))
+            if problem is None:
+                break
+            for entries in reversed(held):
+                self.unhold(entries)
+            if problem[0] == "late":
+                k_from = problem[1]
+                flip = not flip  # whoever came late routes first next time
+                continue
+            _, e, goal = problem
+            if helper is not None and not tried_flip:  # the partner may be standing in the way: it goes first
+                tried_flip, flip = True, not flip
+                continue
+            if pushed < 3 and self.push_along(e, goal, owners):
+                pushed += 1
+                continue
+            k_from = k_w + 1 + 4 * attempt
+        else:
+            raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
+                                "(tried waiting, later windows and pushing idle modules aside)", field="groups")
+        return self.commit(m, helper, paths, k_w, t_ready)
+
+    def ent_since_floor(self, e, k):
+        """An idle entity may not leave before step ``k`` (a group barrier): it stands at its node till then."""
+        ent = self.ent[e]
+        if ent.since < k:
+            self.res.clear_idle(e, k)
+            ent.since = k
+            self.res.set_idle(e, ent.node, k)
+
+    def hold_path(self, e, path, k_w):
+        """Hold a route to a staging node and the wait there till ``k_w``; the mover leaves its idle node."""
+        idle = self.res.clear_idle(e, path[0][0])
+        entries = [] if idle is None else [(idle[0], idle[1], path[0][0])]
+        for (k1, n1, _), (k2, n2, _) in zip(path[:-1], path[1:]):
+            entries.append((n1, k1, k2))
+            if n2 != n1:
+                entries.append((n2, k1, k2))
+        entries.append((path[-1][1], path[-1][0], k_w))
+        for n, k0, k1 in entries[1 if idle else 0:]:
+            self.res.hold(n, k0, k1, (e,))
+        return e, entries, idle
+
+    def unhold(self, held):
+        """Undo :meth:`hold_path`."""
+        e, entries, idle = held
+        res = self.res
+        for n, k0, k1 in entries:
+            for k in range(k0, k1):
+                key = k * res.size + n
+                v = res.busy.get(key)
+                if v is not None:
+                    rest = tuple(o for o in v if o != e)
+                    if rest:
+                        res.busy[key] = rest
+                    else:
+                        del res.busy[key]
+        if idle is not None:
+            res.set_idle(e, idle[0], idle[1])
+
+    def commit(self, m, helper, paths, k_w, t_ready):
+        kin, res, grid, w, tau = self.kin, self.res, self.grid, self.width, self.tau
+        c = kin.cell
+        lane = self.order.lanes[m]
+        owners = (m,) if helper is None else (m, helper)
+        firsts = []
+        for e in paths:  # their nodes are held already (hold_path)
+            first = self.follow(e, paths[e], hold=False)
+            self.ent[e].track.wait_until(k_w * tau)
+            firsts.append(k_w if first is None else first)
+        start = min(firsts) * tau
+        t = lane.target
+        s = lane.staging
+        mb = self.ent[m].track
+        mb.face_towards(s[0], s[1], kin.turn_rate)
+        mb.drive_to(s[0], s[1], kin.speed)
+        mb.turn_to(nearest_heading(mb.pose[2], t[2]), kin.turn_rate)
+        pickup = release = None
+        if helper is None:
+            approach = max(mb.t, t_ready)
+            mb.wait_until(approach)
+            mb.drive_to(t[0], t[1], kin.approach_speed)
+            docked = mb.t + kin.dock_time
+            mb.wait_until(docked)
+            end = docked
+        else:
+            hb = self.ent[helper].track
+            hx = t[:2] + (w + 2 * c) * lane.normal
+            px = t[:2] + (w + c) * lane.normal
+            hb.wait_until(mb.t)
+            hb.face_towards(hx[0], hx[1], kin.turn_rate)
+            hb.drive_to(hx[0], hx[1], kin.speed)
+            hb.turn_to(nearest_heading(hb.pose[2], math.atan2(-lane.normal[1], -lane.normal[0])), kin.turn_rate)
+            hb.drive_to(px[0], px[1], kin.approach_speed)
+            pickup = hb.t + kin.dock_time
+            approach = max(pickup, t_ready)
+            for b in (hb, mb):
+                b.wait_until(approach)
+            mb.drive_to(t[0], t[1], kin.approach_speed)
+            hb.drive_to(t[0] + w * lane.normal[0], t[1] + w * lane.normal[1], kin.approach_speed)
+            docked = mb.t + kin.dock_time
+            mb.wait_until(docked)
+            release = docked + kin.dock_time
+            hb.wait_until(release)
+            hb.drive_to(hx[0], hx[1], kin.speed)
+            gx, gy = grid.xy(lane.helper_node)
+            hb.face_towards(gx, gy, kin.turn_rate)
+            hb.drive_to(gx, gy, kin.speed)
+            hb.turn_to(axis_heading(hb.pose[2]), kin.turn_rate)
+            end = hb.t
+        steps, k_struct, k_end = self.timeline(m, helper, k_w, t_ready)
+        if math.ceil(docked / tau - 1e-9) > k_struct or math.ceil(end / tau - 1e-9) > k_end:
+            raise AssertionError("manoeuvre outlasts its window")  # pragma: no cover - bounds are worst cases
+        for nodes, (k0, k1) in zip(self.phase_nodes[m], steps):
+            for node in nodes:
+                res.hold(node, k0, k1, owners, offgrid=True)
+        res.add_structure(self.structure[m], k_struct)
+        for n in self.structure[m]:
+            self.future_count[n] -= 1
+            if not self.future_count[n]:
+                self.future.discard(n)
+        self.ent[m].node = None
+        if helper is not None:
+            ent = self.ent[helper]
+            ent.node, ent.axis = lane.helper_node, axis_of(ent.track.pose[2])
+            ent.track.wait_until(k_end * tau)
+            ent.since = k_end
+            res.set_idle(helper, ent.node, k_end)
+            if not res.forever_free(ent.node, k_end, (helper,)):
+                if not self.evacuate(helper, set()):
+                    raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
+                                        field="helpers")
+        self.docked[m] = docked
+        return ScheduledAction(m, self.actions[m].to, start, approach, docked, helper, pickup, release)
+
+    # -- all of it ----------------------------------------------------------------------------------------
+    def run(self) -> Choreography:
+        self.prepare()
+        self.docked = {self.root: 0.0}
+        timing = {}
+        n = len(self.order.order)
+        for i, m in enumerate(self.order.order):
+            timing[m] = self.dock(m)
+            if self.progress is not None:
+                self.progress(i + 1, n)
+        a = self.plan.assignment
+        routes = {self.root: self.world_route(self.root, np.array([[0.0, 0.0, 0.0, 0.0]]))}
+        for e in self.ent:
+            routes[e] = self.world_route(e, self.ent[e].track.array())
+        schedule = tuple(timing[act.module] for g in self.plan.groups for act in g.actions)
+        makespan = max((s.docked for s in schedule), default=0.0)
+        routes = {e: routes[e] for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
+        return Choreography(routes=routes, schedule=schedule, makespan=makespan, kinematics=self.kin,
+                            mode=self.mode)
+
+    def world_route(self, e, rows: np.ndarray) -> np.ndarray:
+        """A track in m_tau's frame as world rows, pinned to the floor pose at the start and (modules) the
+        target pose at the end; headings stay unwrapped."""
+        a = self.plan.assignment
+        out = np.column_stack([rows[:, 0], compose(self.base, rows[:, 1:4])])
+        out[:, 3] = rows[:, 3] + self.base[2]
+        out[0, 1:] = a.floor.modules.pose(e) if e in a.floor.modules.ids else a.floor.helpers.pose(e)
+        if e in a.targets.ids:
+            target = a.targets.pose(e)
+            out[-1, 1:3] = target[:2]
+            out[-1, 3] = nearest_heading(out[-1, 3], target[2])
+        return out
 
 
-def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined") -> Plan:
+def _phase_paths(lane, grid, width: float, cell: float) -> list:
+    """Polylines swept by an action's phases: the module's leg G -> S and approach S -> T; with a helper
+    also its leg G_h -> H, its approach and push H -> T + (w + c) n -> T + w n, and its way back."""
+    t, n = lane.target[:2], lane.normal
+    g, s = grid.xy(lane.node), lane.staging
+    out = [np.array([g, s]), np.array([s, t])]
+    if lane.helper_node is not None:
+        gh, h = grid.xy(lane.helper_node), t + (width + 2 * cell) * n
+        out += [np.array([gh, h]), np.array([h, t + width * n]), np.array([t + width * n, h, gh])]
+    return out
+
+
+def _conflicts(phases: dict, width: float) -> list:
+    """Pairs ``((m, i), (k, j))`` of phases of two actions whose paths come closer than w."""
+    segs, owner = [], []
+    for m, ps in phases.items():
+        for i, p in enumerate(ps):
+            for a, b in zip(p[:-1], p[1:]):
+                segs.append((a, b))
+                owner.append((m, i))
+    if not segs:
+        return []
+    mids = np.array([(a + b) / 2 for a, b in segs])
+    half = max(float(np.linalg.norm(b - a)) / 2 for a, b in segs)
+    tree = cKDTree(mids)
+    pairs = set()
+    for i, j in sorted(tree.query_pairs(2 * half + width)):
+        u, v = owner[i], owner[j]
+        if u[0] == v[0] or (u, v) in pairs or (v, u) in pairs:
+            continue
+        (a, b), (p, q) = segs[i], segs[j]
+        d = min(point_path_distance(np.array([p, q]), np.array([a, b])).min(),
+                point_path_distance(np.array([a, b]), np.array([p, q])).min())
+        if d < width - 1e-9 or _cross(a, b, p, q):
+            pairs.add((u, v) if (id_key(u[0]), u[1]) <= (id_key(v[0]), v[1]) else (v, u))
+    return sorted(pairs, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
+
+
+def _cross(a, b, p, q) -> bool:
+    def orient(u, v, w_):
+        return (v[0] - u[0]) * (w_[1] - u[1]) - (v[1] - u[1]) * (w_[0] - u[0])
+    return orient(a, b, p) * orient(a, b, q) < 0 and orient(p, q, a) * orient(p, q, b) < 0
+
+
+def _enclosed(grid, targets: dict, r: float) -> set:
+    """Nodes shut in by the finished structure (not reachable from the grid's border around it)."""
+    held = set()
+    for t in targets.values():
+        held.update(grid.near(t[0], t[1], r))
+    seen = set()
+    queue = deque()
+    for i in range(grid.i0, grid.i0 + grid.ni):
+        for j in (grid.j0, grid.j0 + grid.nj - 1):
+            queue.append(grid.node(i, j))
+    for j in range(grid.j0, grid.j0 + grid.nj):
+        for i in (grid.i0, grid.i0 + grid.ni - 1):
+            queue.append(grid.node(i, j))
+    seen.update(queue)
+    while queue:
+        u = queue.popleft()
+        for axis in (0, 1):
+            for sign in (1, -1):
+                v = grid.step(u, axis, sign)
+                if v is not None and v not in seen and v not in held:
+                    seen.add(v)
+                    queue.append(v)
+    pts = [p for t in targets.values() for p in [t[:2]]]
+    lo = np.min(pts, axis=0)
+    hi = np.max(pts, axis=0)
+    out = set()
+    for i in range(math.floor(lo[0] / grid.cell), math.ceil(hi[0] / grid.cell) + 1):
+        for j in range(math.floor(lo[1] / grid.cell), math.ceil(hi[1] / grid.cell) + 1):
+            n = grid.node(i, j)
+            if n is not None and n not in seen and n not in held:
+                out.add(n)
+    return out
+
+
+def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined",
+                progress=None) -> Plan:
     """Plan every module's route and the docking schedule (Sec. 5.2-5.3).
 
     Parameters
@@ -214,11 +606,15 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     kinematics : Kinematics
         Speed and turn-rate limits (m/s, rad/s), approach speed, dock time, grid cell.
     mode : {"pipelined", "paper"}
+    progress : callable, optional
+        ``progress(done, total)`` after each action is routed.
 
     Returns
     -------
     Plan
-        ``plan`` with its :class:`~smores_cli.model.Choreography`.
+        ``plan`` with its :class:`~smores_cli.model.Choreography`; each helped
+        action names the helper that actually pushes it home (the one that can
+        be there first), which may differ from Algorithm 2's round-robin pick.
 
     Raises
     ------
@@ -227,130 +623,12 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     """
     if mode not in MODES:
         raise InputError(f"unknown schedule {mode!r}", field="schedule", expected=" or ".join(MODES))
-    a = plan.assignment
-    width = a.unfolding.topology.module_width
-    kin = kinematics
-    if kin.cell < width:
-        raise InputError(f"grid cell {kin.cell} m is smaller than the module width {width} m", field="cell",
+    width = plan.assignment.unfolding.topology.module_width
+    if kinematics.cell < width:
+        raise InputError(f"grid cell {kinematics.cell} m is smaller than the module width {width} m", field="cell",
                          expected=f"a cell of at least {width} m")
-    step = kin.cell / kin.speed
-    turn_steps = max(1, math.ceil((math.pi / 2) / (kin.turn_rate * step) - 1e-9))
-    pair_turn_steps = max(1, math.ceil((math.pi / 2) / (pair_turn_rate(kin, width) * step) - 1e-9))
-    grid = Grid(kin.cell)
-    res = Reservations(width)
-    m_tau = a.root_module
-    base = a.targets.pose(m_tau)
-    local_init = {m: relative(base, a.floor.modules.pose(m))[0] for m in a.floor.modules.ids}
-    local_init.update({h: relative(base, a.floor.helpers.pose(h))[0] for h in a.floor.helpers.ids})
-    local_target = {m: relative(base, a.targets.pose(m))[0] for m in a.floor.modules.ids}
-
-    root_track = np.array([[0.0, 0.0, 0.0, 0.0]])
-    root_nodes, root_edges = footprint(grid, [[0.0, 0.0]], width)
-    res.hold_piece(m_tau, root_track, root_nodes, root_edges, 0, 0, forever=True)
-
-    movers = {e: p for e, p in local_init.items() if e != m_tau}
-    agents, k_join = _join(res, grid, movers, root_nodes, root_track, kin, width, step)
-
-    docks, deps = _docking_order(plan, local_target, grid, width, kin, m_tau)
-
-    zone = set()
-    helped = {act.module for g in plan.groups for act in g.actions if act.helper is not None}
-    for d in docks.values():
-        zone |= footprint(grid, d.lane, width)[0]
-        if d.module in helped:
-            zone |= footprint_of(grid, helper_sweep(d, grid, width), width)[0]
-    clear_zone(res, grid, agents, zone, k_join, turn_steps, step)
-
-    group_of = {act.module: i for i, g in enumerate(plan.groups) for act in g.actions}
-    actions = {act.module: act for g in plan.groups for act in g.actions}
-    order = _priority(plan, deps, docks, agents, grid, mode, group_of)
-    dock_end = {m_tau: 0}
-    timing = {}
-    for m in order:
-        d = docks[m]
-        ag = agents[m]
-        k_ready = max((dock_end[u] for u in deps.predecessors(m)), default=0)
-        act = actions[m]
-        k_free = ag.free_from if act.helper is None else max(ag.free_from, agents[act.helper].free_from)
-        if mode == "paper":
-            g = group_of[m]
-            prev = [x for x, gi in group_of.items() if gi == g - 1]
-            late = [x for x in prev if x not in dock_end]
-            if late:
-                raise PlanningError(f"the paper schedule cannot run group by group here: module {m!r} must dock "
-                                    f"before module {late[0]!r} of the previous group (its approach lane crosses "
-                                    "that target); use --schedule pipelined", field="groups")
-            starts = [max(k_free, max((dock_end[x] for x in prev), default=k_join))]
-        else:  # just in time: leave so as to arrive when the parent is in place; else wait for it
-            travel = _travel_steps(agents, act, d, grid, turn_steps)
-            starts = sorted({max(k_free, k_ready - travel), max(k_free, k_ready)})
-        attempts = [(k, push) for push in range(3) for k in starts]
-        for attempt, (k_start, _) in enumerate(attempts):
-            res.last_idle_blocker = None
-            try:
-                if act.helper is None:
-                    timing[m] = route_and_dock(res, grid, ag, d, m, k_start, k_ready, kin, step, turn_steps,
-                                                width) + (None, None)
-                else:
-                    timing[m] = route_and_dock_helped(res, grid, agents, d, act, k_start, k_ready, kin, step,
-                                                       turn_steps, pair_turn_steps, width, zone)
-                break
-            except PlanningError:
-                blocker = res.last_idle_blocker
-                if attempt == len(attempts) - 1:
-                    raise
-                if blocker is not None and blocker in agents and blocker not in (m, act.helper):
-                    # Push (Binder et al. 2019): the idle module in the way moves off this action's lane
-                    lane = footprint_of(grid, [d.lane] + (helper_sweep(d, grid, width) if act.helper else []), width)[0]
-                    clear_zone(res, grid, {blocker: agents[blocker]}, zone | lane, agents[blocker].free_from,
-                                turn_steps, step, agents, strict=False)
-        dock_end[m] = timing[m][3]
-
-    routes = {e: _world_route(a, e, root_track if e == m_tau else agents[e].track.array(), base)
-              for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
-    schedule = []
-    for g in plan.groups:
-        for act in g.actions:
-            start, approach, docked, _, pickup, release = timing[act.module]
-            schedule.append(ScheduledAction(act.module, act.to, start, approach, docked, act.helper, pickup, release))
-    makespan = max((s.docked for s in schedule), default=0.0)
-    return replace(plan, choreography=Choreography(routes=routes, schedule=tuple(schedule), makespan=makespan,
-                                                   kinematics=kin, mode=mode))
-
-
-def _world_route(a, e, rows: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """A track planned in m_tau's frame as world-frame route rows, pinned exactly to the entity's floor
-    pose at the start and (modules) its target pose at the end; headings stay unwrapped."""
-    out = np.column_stack([rows[:, 0], compose(base, rows[:, 1:4])])
-    out[:, 3] = rows[:, 3] + base[2]
-    out[0, 1:] = a.floor.modules.pose(e) if e in a.floor.modules.ids else a.floor.helpers.pose(e)
-    if e in a.targets.ids:
-        target = a.targets.pose(e)
-        out[-1, 1:3] = target[:2]
-        out[-1, 3] = nearest_heading(out[-1, 3], target[2])
-    return out
-
-
-def _travel_steps(agents, act, d, grid, turn_steps) -> int:
-    """A lower estimate of the steps from leaving to the start of the docking piece."""
-    here = agents[act.module].node
-    dist = abs(here[0] - d.staging_node[0]) + abs(here[1] - d.staging_node[1])
-    if act.helper is not None:
-        h = agents[act.helper].node
-        dist += abs(h[0] - here[0]) + abs(h[1] - here[1]) + 4
-    return dist + 2 * turn_steps
-
-
-def _priority(plan, deps, docks, agents, grid, mode, group_of) -> list:
-    """Routing order: dependencies first; then (paper) group, then nearer modules first."""
-    def dist(m):
-        return float(np.linalg.norm(np.array(grid.xy(agents[m].node)) - docks[m].lane[1]))
-
-    if mode == "paper":
-        key = lambda m: (group_of[m], dist(m), id_key(m))  # noqa: E731
-    else:
-        level = {}
-        for m in nx.topological_sort(deps):
-            level[m] = max((level[u] + 1 for u in deps.predecessors(m)), default=0)
-        key = lambda m: (level[m], dist(m), id_key(m))  # noqa: E731
-    return list(nx.lexicographical_topological_sort(deps, key=key))
+    chor = _Planner(plan, kinematics, mode, progress).run()
+    helper_of = {s.module: s.helper for s in chor.schedule}
+    groups = tuple(replace(g, actions=tuple(replace(act, helper=helper_of[act.module]) for act in g.actions))
+                   for g in plan.groups)
+    return replace(plan, groups=groups, choreography=chor)

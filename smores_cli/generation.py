@@ -20,7 +20,7 @@ _FACES = (Face.TOP, Face.BOTTOM, Face.LEFT, Face.RIGHT)
 
 
 def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: bool = True,
-                    name: str | None = None) -> Topology:
+                    name: str | None = None, open_lanes: bool = True, cell: float = 0.10) -> Topology:
     """A random tree of ``n`` modules that unfolds onto the plane.
 
     Parameters
@@ -35,14 +35,41 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
         Allow LEFT/RIGHT as the mating face of the module added (grown from
         module 0).  The planner re-roots the tree at Algorithm 1's root, so
         with ``False`` helpers may still be needed on the path to module 0.
+    open_lanes : bool
+        Keep every approach lane open (default): for each connection, the
+        lattice cells a docking module and its helper sweep beyond it on the
+        way in (Sec. 5.3.2-5.3.3: one cell ``cell`` out along the normal, and
+        for a LEFT/RIGHT dock the helper one module and two cells further)
+        hold only modules of that side's own subtree.  Whichever module
+        Algorithm 1 makes the root, a lane then holds only the docking
+        module's descendants, which dock after it; so a straight approach
+        exists for every action.  Without it, two modules may face each other
+        unconnected and block each other's only approach.
+    cell : float
+        Routing-grid cell c, metres (sets the lane lengths).
     """
     rng = np.random.default_rng(seed)
     cells = {(0, 0): 0}
     state = [(0, 0, 0)]  # (i, j, k) per module
+    parent_of = [None]
     used = [set()]
     conns = []
+    rules = {}  # cell -> [(inside, a)]: its module must (not) lie in the growth subtree of a
     open_slots = [(0, f) for f in _FACES]
     child_faces = _FACES if lr_faces else (Face.TOP, Face.BOTTOM)
+
+    def lane_cells(reach):
+        return int(math.ceil((reach + module_width) / module_width - 1e-9)) - 1
+
+    short, long_ = lane_cells(cell), lane_cells(module_width + 2 * cell)
+
+    def within(q, a):  # q lies in a's growth subtree
+        while q is not None:
+            if q == a:
+                return True
+            q = parent_of[q]
+        return False
+
     while len(state) < n and open_slots:
         idx = int(rng.integers(len(open_slots)))
         parent, face = open_slots[idx]
@@ -54,14 +81,27 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
         di, dj, dk = child_offset(face, child_face)
         pi, pj, pk = state[parent]
         ci, cj = QUARTER_DIR[pk]
-        cell = (pi + ci * di - cj * dj, pj + cj * di + ci * dj)
-        if cell in cells:
+        cell_ij = (pi + ci * di - cj * dj, pj + cj * di + ci * dj)
+        if cell_ij in cells:
             continue
+        if open_lanes:
+            ni, nj = cell_ij[0] - pi, cell_ij[1] - pj
+            out = [(cell_ij[0] + s * ni, cell_ij[1] + s * nj)
+                   for s in range(1, (long_ if child_face.is_side else short) + 1)]
+            back = [(pi - s * ni, pj - s * nj) for s in range(1, (long_ if face.is_side else short) + 1)]
+            if any(c in cells for c in out) or any(within(parent, a) != inside for inside, a in rules.get(cell_ij, ())):
+                continue
         child = len(state)
-        cells[cell] = child
-        state.append((cell[0], cell[1], (pk + dk) % 4))
+        cells[cell_ij] = child
+        state.append((cell_ij[0], cell_ij[1], (pk + dk) % 4))
+        parent_of.append(parent)
         used[parent].add(face)
         used.append({child_face})
+        if open_lanes:
+            for c in out:
+                rules.setdefault(c, []).append((True, child))
+            for c in back:
+                rules.setdefault(c, []).append((False, child))
         conns.append(Connection(child, child_face, parent, face, 0 if face is child_face is Face.BOTTOM else None))
         open_slots += [(child, f) for f in _FACES if f is not child_face]
     return Topology(name=name or f"random-{n}-{seed}", module_width=module_width,

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["TrackBuilder", "PairBuilder", "min_distance", "turn_time"]
+__all__ = ["TrackBuilder", "min_distance", "turn_time"]
 
 
 def turn_time(dtheta: float, turn_rate: float) -> float:
@@ -54,6 +54,10 @@ class TrackBuilder:
                 last[0] = t
                 return
         self.rows.append([float(t), float(x), float(y), float(theta)])
+
+    def goto(self, t: float, x: float, y: float, theta: float):
+        """Move linearly to pose ``(x, y, theta)``, arriving at time ``t`` (s)."""
+        self._push(t, x, y, theta)
 
     def extend(self, rows):
         """Continue with the rows of a piece planned apart (its first row is where this track stands)."""
@@ -121,49 +125,3 @@ def min_distance(a: np.ndarray, b: np.ndarray, t0: float = -math.inf, t1: float 
     dist = np.linalg.norm(closest, axis=1)
     i = int(np.argmin(dist))
     return float(dist[i]), float(times[i] + s[i] * (times[i + 1] - times[i]))
-
-
-class PairBuilder:
-    """Tracks of a helper and the module it carries one module width ahead (Sec. 5.3.3, Fig. 7).
-
-    The helper is a differential-drive module: the pair drives along the
-    helper's heading, and turns about the helper's centre, the carried module
-    swinging round it on a circle of radius ``width``.  The swing is written
-    as chords of at most ``max_chord_angle`` radians.
-    """
-
-    def __init__(self, helper: TrackBuilder, module: TrackBuilder, width: float, max_chord_angle: float = math.radians(5)):
-        self.helper, self.module, self.width, self.max_angle = helper, module, width, max_chord_angle
-        self.offset = module.pose[2] - helper.pose[2]  # carried module's heading relative to the helper's
-
-    def _module_at(self, x, y, th):
-        return x + self.width * math.cos(th), y + self.width * math.sin(th), th + self.offset
-
-    def wait_until(self, t):
-        self.helper.wait_until(t)
-        self.module.wait_until(t)
-
-    def turn_to(self, theta: float, turn_rate: float):
-        t0, (x, y, th0) = self.helper.t, self.helper.pose
-        steps = max(1, math.ceil(abs(theta - th0) / self.max_angle - 1e-9))
-        dt = turn_time(theta - th0, turn_rate) / steps
-        for i in range(1, steps + 1):
-            th = th0 + (theta - th0) * i / steps
-            self.helper._push(t0 + i * dt, x, y, th)
-            self.module._push(t0 + i * dt, *self._module_at(x, y, th))
-
-    def drive_to(self, x: float, y: float, speed: float):
-        """Helper to ``(x, y)`` along its heading axis, the module carried along."""
-        _, x0, y0, th = self.helper.rows[-1]
-        t = self.helper.t + math.hypot(x - x0, y - y0) / speed
-        self.helper._push(t, x, y, th)
-        self.module._push(t, *self._module_at(x, y, th))
-
-    def face_towards(self, x: float, y: float, turn_rate: float):
-        """Turn the pair so the helper can drive (forwards or backwards) to ``(x, y)``."""
-        _, x0, y0, th = self.helper.rows[-1]
-        if math.hypot(x - x0, y - y0) < 1e-12:
-            return
-        phi = math.atan2(y - y0, x - x0)
-        d = (phi - th + math.pi / 2) % math.pi - math.pi / 2
-        self.turn_to(th + d, turn_rate)

@@ -55,12 +55,24 @@ def test_paper_schedule_runs_groups_one_after_another(routed):
         assert min(entry[a.module].start for a in g1.actions) >= max(entry[a.module].docked for a in g0.actions)
 
 
-def test_rc_car_helper_carries_then_releases(routed):
+def _at(route, t):
+    return np.array([np.interp(t, route[:, 0], route[:, i]) for i in (1, 2)])
+
+
+def test_rc_car_helper_pushes_home_then_releases(routed):
     p = routed[("rc-car", "pipelined")]
+    w = p.assignment.unfolding.topology.module_width
     helped = [s for s in p.choreography.schedule if s.helper is not None]
     assert {s.module for s in helped} == {1, 3}
     for s in helped:
-        assert s.start < s.pickup < s.approach < s.docked == s.release
+        assert s.start < s.pickup <= s.approach < s.docked < s.release
+        h, m = p.choreography.routes[s.helper], p.choreography.routes[s.module]
+        target = p.assignment.targets.pose(s.module)[:2]
+        for t in np.linspace(s.pickup, s.release, 7):  # docked to each other: one module width apart
+            assert np.linalg.norm(_at(h, t) - _at(m, t)) == pytest.approx(w, abs=1e-9)
+        # the push is a straight move of one cell along the face normal, ending on the target
+        assert np.linalg.norm(_at(m, s.approach) - target) == pytest.approx(p.choreography.kinematics.cell)
+        assert np.allclose(_at(m, s.docked), target)
     first, second = sorted(helped, key=lambda s: s.pickup)
     assert second.pickup > first.release  # one helper helps sequentially (Sec. 6.3)
 
@@ -93,7 +105,9 @@ def test_random_trees_get_a_safe_plan_or_a_clear_refusal(n, seed, mode):
         assert any(repr(m) in err.message for m in sequenced.assignment.floor.modules.ids) or "helper" in err.message
         return
     assert check_plan(p) == ()
-    assert [dataclasses.astuple(g) for g in p.groups] == [dataclasses.astuple(g) for g in sequenced.groups]
+    # the same actions; a helped action may be pushed home by another helper than Algorithm 2's pick
+    plain = [[dataclasses.replace(a, helper=a.helper is not None) for a in g.actions] for g in p.groups]
+    assert plain == [[dataclasses.replace(a, helper=a.helper is not None) for a in g.actions] for g in sequenced.groups]
 
 
 def test_a_broken_plan_is_never_returned(monkeypatch):

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.motion import PairBuilder, TrackBuilder, min_distance
+from smores_cli.motion import TrackBuilder, min_distance
 
 coord = st.floats(-1, 1, allow_nan=False)
 
@@ -36,17 +36,3 @@ def test_track_builder_respects_speed_and_turn_rate():
     # driving happens along the heading axis (forwards or backwards): differential drive, Eq. 4
     heading = rows[1, 3]
     assert abs(math.sin(math.atan2(1, 1) - heading)) < 1e-12
-
-
-def test_pair_builder_keeps_the_carried_module_one_width_ahead():
-    w = 0.08
-    h, m = TrackBuilder(0.0, 0.0, 0.0, 0.0), TrackBuilder(0.0, w, 0.0, math.pi / 2)
-    pb = PairBuilder(h, m, w)
-    pb.turn_to(math.pi / 2, turn_rate=0.5)
-    pb.drive_to(0.0, 0.3, speed=0.05)
-    hr, mr = h.array(), m.array()
-    assert len(hr) == len(mr)
-    gap = np.hypot(hr[:, 1] - mr[:, 1], hr[:, 2] - mr[:, 2])
-    assert gap == pytest.approx(np.full(len(gap), w))
-    assert mr[-1, 1:3] == pytest.approx([0.0, 0.3 + w])
-    assert mr[-1, 3] - hr[-1, 3] == pytest.approx(math.pi / 2)  # relative heading kept

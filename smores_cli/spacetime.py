@@ -1,0 +1,298 @@
+"""Space-time reservations on the routing grid and single-agent A* over them (Sec. 5.3.1, 6).
+
+The routing grid has square cells of side ``c`` (``Kinematics.cell``, 10 cm in
+Sec. 6) in m_tau's frame, node ``(i, j)`` at ``(i c, j c)``.  Time is cut into
+steps of ``tau = c / v_max``: the time a module needs to drive from a node to
+its neighbour.  A module on the grid is at a node with its heading along one of
+the two grid axes (it drives forwards or backwards along it, Eq. 4); in one step
+it waits, or drives to a neighbour along its axis; a quarter turn in place
+takes ``turn_steps`` steps.
+
+Safety rule.  During step ``k`` (the time ``[k tau, (k+1) tau)``) a module
+*holds* the node it is at and, while driving, the node it drives to.  Two
+modules never hold the same node in the same step.  With ``c >= w`` this keeps
+their centres at least ``c >= w`` apart: two centres that move synchronously
+at the same speed between distinct pairs of grid nodes never come closer than
+one cell (checked exhaustively over the neighbour offsets).  Things that are
+not on the grid (a docked module, a docking manoeuvre) hold every node within
+``r = sqrt(w^2 + (c/2)^2)`` of them: a centre on an edge whose two end nodes lie
+outside that radius is at least ``w`` from them.
+
+Holders are *busy* (a step interval: a module on the grid), *off-grid* (a
+step interval: a docking manoeuvre, or a virtual node standing for a pair of
+manoeuvres that must not overlap in time), *idle* (a module standing at a node
+from some step on, until it is given a route) or *structure* (a docked module,
+forever from the step it is in place).  Off-grid holders and structure keep
+modules on the grid away; among themselves they are kept apart by exact
+geometry (virtual nodes and the docking order), not by shared nodes.
+
+References
+----------
+Silver, D. (2005). Cooperative pathfinding.  AIIDE.
+Binder, B., Beck, F., Konig, F., Bader, M. (2019). Multi robot route planning
+(MRRP): extended spatial-temporal prioritized planning.  IROS.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+__all__ = ["Grid", "Reservations", "search", "clearance_radius"]
+
+
+def clearance_radius(width: float, cell: float) -> float:
+    """r = sqrt(w^2 + (c/2)^2), metres: the radius around an off-grid centre whose nodes it holds."""
+    return math.sqrt(width * width + cell * cell / 4)
+
+
+class Grid:
+    """A bounded rectangle of routing-grid nodes, numbered ``(i - i0) * nj + (j - j0)``.
+
+    Parameters
+    ----------
+    cell : float
+        Side of a cell, metres.
+    lo, hi : tuple of int
+        Smallest and largest ``(i, j)`` inside the grid.
+    """
+
+    def __init__(self, cell: float, lo: tuple, hi: tuple):
+        self.cell = float(cell)
+        self.i0, self.j0 = int(lo[0]), int(lo[1])
+        self.ni, self.nj = int(hi[0]) - self.i0 + 1, int(hi[1]) - self.j0 + 1
+        self.size = self.ni * self.nj
+
+    def node(self, i: int, j: int) -> int | None:
+        """The node at lattice ``(i, j)``, or ``None`` outside the grid."""
+        a, b = i - self.i0, j - self.j0
+        if 0 <= a < self.ni and 0 <= b < self.nj:
+            return a * self.nj + b
+        return None
+
+    def ij(self, node: int) -> tuple:
+        a, b = divmod(node, self.nj)
+        return a + self.i0, b + self.j0
+
+    def xy(self, node: int) -> np.ndarray:
+        """Centre of a node, metres (m_tau's frame)."""
+        i, j = self.ij(node)
+        return np.array([i * self.cell, j * self.cell])
+
+    def step(self, node: int, axis: int, sign: int) -> int | None:
+        """The neighbour one cell along ``axis`` (0: x, 1: y) in direction ``sign``."""
+        i, j = self.ij(node)
+        return self.node(i + sign, j) if axis == 0 else self.node(i, j + sign)
+
+    def near(self, x: float, y: float, radius: float) -> list:
+        """Nodes closer than ``radius`` to ``(x, y)``, nearest first (ties by number)."""
+        c = self.cell
+        out = []
+        for i in range(math.floor((x - radius) / c), math.ceil((x + radius) / c) + 1):
+            for j in range(math.floor((y - radius) / c), math.ceil((y + radius) / c) + 1):
+                d = math.hypot(i * c - x, j * c - y)
+                n = self.node(i, j)
+                if d < radius and n is not None:
+                    out.append((d, n))
+        out.sort()
+        return [n for _, n in out]
+
+    def near_path(self, points: np.ndarray, radius: float) -> set:
+        """Nodes closer than ``radius`` to a polyline through ``points`` (k, 2), metres."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        c = self.cell
+        lo = points.min(axis=0) - radius
+        hi = points.max(axis=0) + radius
+        ii, jj = np.meshgrid(np.arange(math.floor(lo[0] / c), math.ceil(hi[0] / c) + 1),
+                             np.arange(math.floor(lo[1] / c), math.ceil(hi[1] / c) + 1), indexing="ij")
+        cand = np.column_stack([ii.ravel(), jj.ravel()])
+        d = point_path_distance(cand * c, points)
+        out = set()
+        for (i, j) in cand[d < radius - 1e-12]:
+            n = self.node(int(i), int(j))
+            if n is not None:
+                out.add(n)
+        return out
+
+    def manhattan(self, a: int, b: int) -> tuple:
+        ai, aj = divmod(a, self.nj)
+        bi, bj = divmod(b, self.nj)
+        return abs(ai - bi), abs(aj - bj)
+
+
+def point_path_distance(pts: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 2) to the polyline ``path`` (k, 2), metres."""
+    pts = np.atleast_2d(pts)
+    path = np.atleast_2d(path)
+    if len(path) == 1:
+        return np.linalg.norm(pts - path[0], axis=1)
+    best = np.full(len(pts), np.inf)
+    for a, b in zip(path[:-1], path[1:]):
+        ab = b - a
+        L = float(ab @ ab)
+        s = np.clip(((pts - a) @ ab) / L, 0.0, 1.0) if L > 0 else np.zeros(len(pts))
+        best = np.minimum(best, np.linalg.norm(pts - (a + s[:, None] * ab), axis=1))
+    return best
+
+
+class Reservations:
+    """Who holds which node when (steps of ``tau``); see the module docstring.
+
+    Parameters
+    ----------
+    size : int
+        Number of nodes, grid nodes first; numbers from ``Grid.size`` on are
+        *virtual* nodes, shared tokens that keep two manoeuvres apart in time.
+    """
+
+    def __init__(self, size: int):
+        self.size = size
+        self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
+        self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
+        self.last: dict = {}       # node -> last busy step
+        self.idle: dict = {}       # node -> (owner, since)
+        self.idle_at: dict = {}    # owner -> node
+        self.structure: dict = {}  # node -> first step it is held for ever
+
+    def free(self, node: int, k: int, owner) -> bool:
+        """Whether ``owner`` may hold ``node`` during step ``k``."""
+        key = k * self.size + node
+        v = self.busy.get(key)
+        if v is not None and owner not in v:
+            return False
+        v = self.offgrid.get(key)
+        if v is not None and owner not in v:
+            return False
+        s = self.structure.get(node)
+        if s is not None and s <= k:
+            return False
+        d = self.idle.get(node)
+        return d is None or d[0] == owner or d[1] > k
+
+    def open(self, node: int, k0: int, k1: int, owners) -> bool:
+        """No busy or idle holder other than ``owners`` on ``node`` in steps ``[k0, k1)`` (structure ignored)."""
+        size = self.size
+        for k in range(k0, k1):
+            for table in (self.busy, self.offgrid):
+                v = table.get(k * size + node)
+                if v is not None and not any(o in v for o in owners):
+                    return False
+        d = self.idle.get(node)
+        return d is None or d[0] in owners or d[1] >= k1
+
+    def hold(self, node: int, k0: int, k1: int, owners: tuple, offgrid: bool = False):
+        """``owners`` hold ``node`` during steps ``[k0, k1)`` (on the grid, or by a manoeuvre off it)."""
+        size = self.size
+        table = self.offgrid if offgrid else self.busy
+        for k in range(k0, k1):
+            key = k * size + node
+            v = table.get(key)
+            table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+        if not offgrid and k1 > k0 and self.last.get(node, -1) < k1 - 1:
+            self.last[node] = k1 - 1
+
+    def forever_free(self, node: int, k: int, owners=()) -> bool:
+        """Nobody but ``owners`` holds ``node`` at step ``k`` or later (busy or idle)."""
+        if self.last.get(node, -1) >= k:
+            size = self.size
+            for kk in range(k, self.last[node] + 1):
+                v = self.busy.get(kk * size + node)
+                if v is not None and not any(o in v for o in owners):
+                    return False
+        d = self.idle.get(node)
+        return d is None or d[0] in owners
+
+    def set_idle(self, owner, node: int, since: int):
+        self.idle[node] = (owner, since)
+        self.idle_at[owner] = node
+
+    def clear_idle(self, owner, until: int) -> tuple | None:
+        """End ``owner``'s idle stand at step ``until`` (it held its node busy till then); return (node, since)."""
+        node = self.idle_at.pop(owner, None)
+        if node is None:
+            return None
+        _, since = self.idle.pop(node)
+        self.hold(node, since, until, (owner,))
+        return node, since
+
+    def add_structure(self, nodes, since: int):
+        for n in nodes:
+            if self.structure.get(n, math.inf) > since:
+                self.structure[n] = since
+
+
+def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, goal: int, accept,
+           turn_steps: int, max_expansions: int = 20000, horizon: int | None = None, avoid=None,
+           allow=frozenset()):
+    """Earliest timed grid path from ``(node, axis)`` at step ``k0`` to ``goal`` (A*, Silver 2005).
+
+    Parameters
+    ----------
+    accept : callable
+        ``accept(k)``: whether arriving at ``goal`` at step ``k`` will do (for
+        instance: it can wait there until its manoeuvre starts).
+    turn_steps : int
+        Steps of a quarter turn in place.
+    avoid, allow : set, optional
+        Nodes not to enter (for instance where modules will dock later),
+        except those in ``allow``.
+
+    Returns
+    -------
+    list of (k, node, axis) or None
+        The states from ``k0`` to the arrival, one per move (a wait is a move);
+        ``None`` if none is found within ``max_expansions`` expansions.
+    """
+    gi, gj = grid.ij(goal)
+    nj = grid.nj
+
+    def h(n, a):
+        ni, nj_ = divmod(n, nj)
+        di, dj = abs(ni + grid.i0 - gi), abs(nj_ + grid.j0 - gj)
+        if di and dj:
+            return di + dj + turn_steps
+        if (di and a == 1) or (dj and a == 0):
+            return di + dj + turn_steps
+        return di + dj
+
+    h0 = h(node, axis)
+    limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
+    free = res.free
+    start = (node, axis, k0)
+    heap = [(k0 + h0, h0, 0, start)]
+    parent = {start: None}
+    count = 0
+    expansions = 0
+    while heap:
+        _, _, _, state = heapq.heappop(heap)
+        n, a, k = state
+        if n == goal and accept(k):
+            path = []
+            while state is not None:
+                path.append((state[2], state[0], state[1]))
+                state = parent[state]
+            return path[::-1]
+        expansions += 1
+        if expansions > max_expansions or k >= limit:
+            if expansions > max_expansions:
+                return None
+            continue
+        if not free(n, k, owner):
+            continue
+        succ = [(n, a, k + 1)]
+        for sign in (1, -1):
+            m = grid.step(n, a, sign)
+            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow):
+                succ.append((m, a, k + 1))
+        if all(free(n, kk, owner) for kk in range(k + 1, k + turn_steps)):
+            succ.append((n, 1 - a, k + turn_steps))
+        for s in succ:
+            if s in parent:
+                continue
+            parent[s] = state
+            hs = h(s[0], s[1])
+            count += 1
+            heapq.heappush(heap, (s[2] + hs, hs, count, s))
+    return None
