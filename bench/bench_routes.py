@@ -1,7 +1,7 @@
 """Routing benchmark: makespan of the pipelined vs the paper schedule, and planning time with routes.
 
 Run by ``make bench``.  For random valid instances (``smores_cli.generation``,
-two helpers) it plans routes with both schedules and reports, per size: how
+one helper per ten modules, at least two) it plans routes with both schedules and reports, per size: how
 many instances were routed, the median makespan ratio pipelined / paper over
 instances both schedules routed, the median makespan / lower bound, where the
 lower bound is the longest chain along the tree of (straight-line travel at
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="10,20,40,60")
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--helpers", type=int, default=2)
+    parser.add_argument("--helpers", type=int, default=None, help="helpers (default: one per 10 modules, >= 2)")
     args = parser.parse_args(argv)
     kin = Kinematics()
     print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/LB (pipelined) "
@@ -58,7 +58,8 @@ def main(argv=None) -> int:
         ratios, bounds, times = [], [], []
         for seed in range(args.seeds):
             print(f"n={n} seed={seed}", file=sys.stderr, flush=True)
-            sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=args.helpers))
+            helpers = args.helpers if args.helpers is not None else max(2, -(-n // 10))
+            sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers))
             spans = {}
             for mode in ("pipelined", "paper"):
                 t0 = time.perf_counter()

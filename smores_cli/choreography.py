@@ -45,7 +45,6 @@ from .errors import InputError, PlanningError
 from .geometry import compose, relative, wrap_angle
 from .joining import axis_heading, axis_of, join_grid
 from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
-from .motion import TrackBuilder
 from .spacetime import Grid, Reservations, clearance_radius, point_path_distance, search
 
 __all__ = ["MODES", "choreograph"]
@@ -294,10 +293,13 @@ class _Planner:
             return k >= k_w or res.open(goal, k, k_w, (e,))
         best = None
         allow = self.footprint[m]
-        for avoid in (self.future, None):  # keep off where later modules will dock, if possible
+        d = res.idle.get(goal)
+        if d is not None and d[0] != e:
+            return None  # somebody stands there: push it first
+        for avoid, cap in ((self.future, 800), (None, 6000)):  # keep off where later modules dock, if possible
             for k_dep in dict.fromkeys((max(ent.since, k_w - est), max(ent.since, k_w - 2 * est), ent.since)):
                 path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
-                              max_expansions=15000, avoid=avoid, allow=allow)
+                              max_expansions=cap, avoid=avoid, allow=allow)
                 if path is not None and (best is None or path[-1][0] < best[-1][0]):
                     best = path
                 if best is not None and best[-1][0] <= k_w:
@@ -305,7 +307,7 @@ class _Planner:
         return best
 
     def dock(self, m):
-        kin, res, grid = self.kin, self.res, self.grid
+        res, grid = self.res, self.grid
         act, lane = self.actions[m], self.order.lanes[m]
         t_ready = max((self.docked[d] for d in self.order.before[m]), default=0.0)
         k_barrier = 0
@@ -344,8 +346,16 @@ class _Planner:
                 if path is None:
                     problem = ("blocked", e, goal)
                     break
-                if path[-1][0] > k_w:
-                    problem = ("late", path[-1][0])
+                k_a = path[-1][0]
+                if k_a > k_w and held and self.res.open(legs[0][1], k_w, k_a, (legs[0][0],)) \
+                        and not _passes(path, legs[0][1], k_w, k_a) and self.window(m, helper, k_a, t_ready) == k_a:
+                    # the partner is already there: it waits a little longer, the window opens on arrival
+                    first, entries, idle = held[0]
+                    self.res.hold(legs[0][1], k_w, k_a, (first,))
+                    held[0] = (first, entries + [(legs[0][1], k_w, k_a)], idle)
+                    k_w = k_a
+                if k_a > k_w:
+                    problem = ("late", k_a)
                     break
                 paths[e] = path
                 held.append(self.hold_path(e, path, k_w))
@@ -515,6 +525,14 @@ class _Planner:
             out[-1, 1:3] = target[:2]
             out[-1, 3] = nearest_heading(out[-1, 3], target[2])
         return out
+
+
+def _passes(path, node, k0, k1) -> bool:
+    """Whether a grid path holds ``node`` in any step of ``[k0, k1)``."""
+    for (ka, na, _), (kb, nb, _) in zip(path[:-1], path[1:]):
+        if (na == node or nb == node) and ka < k1 and kb > k0:
+            return True
+    return path[-1][1] == node and path[-1][0] < k1
 
 
 def _phase_paths(lane, grid, width: float, cell: float) -> list:

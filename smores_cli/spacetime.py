@@ -245,28 +245,42 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         The states from ``k0`` to the arrival, one per move (a wait is a move);
         ``None`` if none is found within ``max_expansions`` expansions.
     """
-    gi, gj = grid.ij(goal)
-    nj = grid.nj
+    gi, gj = divmod(goal, grid.nj)
+    nj, ni = grid.nj, grid.ni
+    size = res.size
+    busy, offgrid, structure, idle = res.busy, res.offgrid, res.structure, res.idle
 
     def h(n, a):
-        ni, nj_ = divmod(n, nj)
-        di, dj = abs(ni + grid.i0 - gi), abs(nj_ + grid.j0 - gj)
-        if di and dj:
-            return di + dj + turn_steps
-        if (di and a == 1) or (dj and a == 0):
+        ci, cj = divmod(n, nj)
+        di, dj = abs(ci - gi), abs(cj - gj)
+        if (di and (dj or a == 1)) or (dj and a == 0):
             return di + dj + turn_steps
         return di + dj
 
+    def free(n, k):
+        key = k * size + n
+        v = busy.get(key)
+        if v is not None and owner not in v:
+            return False
+        v = offgrid.get(key)
+        if v is not None and owner not in v:
+            return False
+        st = structure.get(n)
+        if st is not None and st <= k:
+            return False
+        d = idle.get(n)
+        return d is None or d[0] == owner or d[1] > k
+
     h0 = h(node, axis)
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
-    free = res.free
     start = (node, axis, k0)
     heap = [(k0 + h0, h0, 0, start)]
     parent = {start: None}
     count = 0
     expansions = 0
+    pop, push = heapq.heappop, heapq.heappush
     while heap:
-        _, _, _, state = heapq.heappop(heap)
+        _, _, _, state = pop(heap)
         n, a, k = state
         if n == goal and accept(k):
             path = []
@@ -275,24 +289,29 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
                 state = parent[state]
             return path[::-1]
         expansions += 1
-        if expansions > max_expansions or k >= limit:
-            if expansions > max_expansions:
-                return None
+        if expansions > max_expansions:
+            return None
+        if k >= limit or not free(n, k):
             continue
-        if not free(n, k, owner):
-            continue
-        succ = [(n, a, k + 1)]
-        for sign in (1, -1):
-            m = grid.step(n, a, sign)
-            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow):
-                succ.append((m, a, k + 1))
-        if all(free(n, kk, owner) for kk in range(k + 1, k + turn_steps)):
+        k1 = k + 1
+        succ = [(n, a, k1)]
+        if a == 0:
+            ci = n // nj
+            nbrs = (n + nj if ci + 1 < ni else None, n - nj if ci > 0 else None)
+        else:
+            cj = n % nj
+            nbrs = (n + 1 if cj + 1 < nj else None, n - 1 if cj > 0 else None)
+        for m in nbrs:
+            if m is not None and free(m, k) and (avoid is None or m not in avoid or m in allow):
+                succ.append((m, a, k1))
+        if all(free(n, kk) for kk in range(k1, k + turn_steps)):
             succ.append((n, 1 - a, k + turn_steps))
-        for s in succ:
-            if s in parent:
+        for st in succ:
+            if st in parent:
                 continue
-            parent[s] = state
-            hs = h(s[0], s[1])
+            parent[st] = state
+            hs = h(st[0], st[1])
             count += 1
-            heapq.heappush(heap, (s[2] + hs, hs, count, s))
+            push(heap, (st[2] + hs, hs, count, st))
     return None
+
