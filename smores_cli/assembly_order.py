@@ -27,16 +27,17 @@ assembly plans.  IEEE Trans. Robotics and Automation 6(2).
 from __future__ import annotations
 
 import heapq
-from collections import defaultdict, deque
+from collections import Counter, defaultdict
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import PlanningError
+from .geometry import point_path_distance
 from .model import id_key
-from .spacetime import clearance_radius
-from .staging import Lane, lane_points, segment_distance
+from .spacetime import clearance_radius, flood
+from .staging import Lane, lane_points
 
 __all__ = ["DockingOrder", "docking_order"]
 
@@ -65,25 +66,24 @@ class DockingOrder:
     before: dict
 
 
-def docking_order(targets: dict, actions: list, root, grid, width: float, cell: float,
-                  group_of: dict | None = None) -> DockingOrder:
+def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
+                  keep_groups: bool = False) -> DockingOrder:
     """Assembly order, staging nodes and lane dependencies of a plan's actions.
 
     Parameters
     ----------
     targets : dict
         ``module -> ndarray (3,)`` target poses in m_tau's frame (metres, rad).
-    actions : list of Action
-        Algorithm 2's actions (``module`` docks to ``to``).
+    groups : sequence of Group
+        Algorithm 2's groups (an action's ``module`` docks to ``to``).
     root : ModuleId
         m_tau, in place from the start.
     grid : Grid
         The routing grid; it must reach at least a few cells beyond the targets.
     width, cell : float
         Module width w and grid cell c, metres.
-    group_of : dict, optional
-        ``module -> group index``: keep Algorithm 2's groups whole and in order
-        (the paper schedule).
+    keep_groups : bool
+        Keep Algorithm 2's groups whole and in order (the paper schedule).
 
     Raises
     ------
@@ -95,15 +95,11 @@ def docking_order(targets: dict, actions: list, root, grid, width: float, cell: 
     rank = {m: i for i, m in enumerate(ids)}
     pts = np.array([targets[m][:2] for m in ids], dtype=float)
     tree = cKDTree(pts)
-    act = {a.module: a for a in actions}
-    children = defaultdict(set)
-    for a in actions:
-        children[a.to].add(a.module)
-    depth = {root: 0}
-    for m in _topological(actions, root):
-        depth[m] = depth[act[m].to] + 1
-    root_sides = {a.module for a in actions if a.to == root and a.to_face.is_side}
-    root_ends = {a.module for a in actions if a.to == root and not a.to_face.is_side}
+    act = {a.module: a for g in groups for a in g.actions}
+    depth = {a.module: g.depth for g in groups for a in g.actions}
+    group_of = {a.module: i for i, g in enumerate(groups) for a in g.actions}
+    root_sides = {m for m, a in act.items() if a.to == root and a.to_face.is_side}
+    root_ends = {m for m, a in act.items() if a.to == root and not a.to_face.is_side}
 
     remaining = {m: True for m in ids}
     count = defaultdict(int)
@@ -112,78 +108,78 @@ def docking_order(targets: dict, actions: list, root, grid, width: float, cell: 
         holds[m] = grid.near(targets[m][0], targets[m][1], r)
         for n in holds[m]:
             count[n] += 1
+    border = grid.border()
     outside: set = set()
-    border = [grid.node(i, j) for i in range(grid.i0, grid.i0 + grid.ni) for j in (grid.j0, grid.j0 + grid.nj - 1)]
-    border += [grid.node(i, j) for j in range(grid.j0, grid.j0 + grid.nj) for i in (grid.i0, grid.i0 + grid.ni - 1)]
-    border = {n for n in border if n is not None}
-    _flood(grid, count, outside, sorted(border))
+
+    def unheld(n):
+        return count[n] == 0
+
+    flood(grid, sorted(border), unheld, outside)
 
     def blockers(path: np.ndarray, exclude) -> list:
-        found = []
+        """Modules (all targets) closer than w to the polyline, but those in ``exclude``."""
+        found = set()
         for a, b in zip(path[:-1], path[1:]):
-            mid = (a + b) / 2
-            for i in tree.query_ball_point(mid, float(np.linalg.norm(b - a)) / 2 + width):
-                m = ids[i]
-                if m not in exclude and segment_distance(pts[i], a, b) < width - _EPS:
-                    found.append(m)
-        return sorted(set(found), key=id_key)
+            near = [i for i in tree.query_ball_point((a + b) / 2, float(np.linalg.norm(b - a)) / 2 + width)
+                    if ids[i] not in exclude]
+            if near:
+                d = point_path_distance(pts[near], np.array([a, b]))
+                found.update(ids[i] for i, di in zip(near, d) if di < width - _EPS)
+        return sorted(found, key=id_key)
 
     def remaining_blockers(path, exclude):
         return [k for k in blockers(path, exclude) if remaining[k]]
 
+    def clear(p, path) -> bool:
+        return point_path_distance(np.array([p]), path)[0] >= width - _EPS
+
     n_max = 2.05 * cell
 
     def lane_for(m):
-        """(Lane, key) for removing m now, or (None, why, nodes) if m cannot be last."""
+        """``(Lane, later, None)`` if m can dock last now, else ``(None, blockers, nodes to watch)``.
+
+        ``later``: the other targets its paths pass within w of (they must dock after it).
+        """
         a = act[m]
         t = targets[m]
         nrm, s, h = lane_points(t, targets[a.to], cell, width)
         helped = a.helper is not None
-        fixed = [np.array([s, t[:2]])]
-        if helped:
-            fixed.append(np.array([t[:2] + width * nrm, h]))
-        hit = [k for f in fixed for k in remaining_blockers(f, {m})]
         g_cands = grid.near(s[0], s[1], n_max)
         h_cands = grid.near(h[0], h[1], n_max) if helped else [None]
+        watch = g_cands + [x for x in h_cands if x is not None]
+        fixed = [np.array([s, t[:2]])] + ([np.array([t[:2] + width * nrm, h])] if helped else [])
+        hit = [k for f in fixed for k in remaining_blockers(f, {m})]
         if hit:
-            return None, hit, g_cands + [x for x in h_cands if x is not None]
-        g_ok = []
-        for g in g_cands:
-            if g not in outside:
-                continue
-            leg = np.array([grid.xy(g), s])
-            if remaining_blockers(leg, {m}):
-                continue
-            g_ok.append((g, leg))
+            return None, hit, watch
+        g_ok = [g for g in g_cands if g in outside and not remaining_blockers(np.array([grid.xy(g), s]), {m})]
+        h_ok = [gh for gh in h_cands
+                if gh is None or gh in outside and not remaining_blockers(np.array([grid.xy(gh), h]), {m})]
         best = None
-        for g, leg in g_ok:
-            for gh in h_cands:
-                cost = float(np.linalg.norm(leg[0] - s))
-                paths = [np.array([leg[0], s, t[:2]])]
+        for g in g_ok:
+            for gh in h_ok:
+                cost = float(np.linalg.norm(grid.xy(g) - s))
                 if gh is not None:
                     hleg = np.array([grid.xy(gh), h])
-                    if gh not in outside or remaining_blockers(hleg, {m}):
-                        continue
-                    if segment_distance(hleg[0], leg[0], s) < width - _EPS \
-                            or segment_distance(s, hleg[0], h) < width - _EPS \
-                            or segment_distance(t[:2], hleg[0], h) < width - _EPS:
+                    # the helper waits at G_h while the module drives its leg, and drives its own leg once
+                    # the module is at S: neither leg may come within w of the other module
+                    if not (clear(hleg[0], np.array([grid.xy(g), s])) and clear(s, hleg) and clear(t[:2], hleg)):
                         continue
                     cost += float(np.linalg.norm(hleg[0] - h))
-                    paths.append(np.array([hleg[0], h, t[:2] + width * nrm]))
-                later = sorted({k for p in paths for k in blockers(p, {m, a.to})}, key=id_key)
+                lane = Lane(m, a.to, np.asarray(t, dtype=float), nrm, s, g, gh)
+                later = sorted({k for p in lane.phases(grid, width, cell) for k in blockers(p, {m, a.to})},
+                               key=id_key)
                 key = (len(later), round(cost, 9), g, -1 if gh is None else gh)
                 if best is None or key < best[0]:
-                    best = (key, Lane(m, a.to, np.asarray(t, dtype=float), nrm, s, g, gh), later)
+                    best = (key, lane, later)
         if best is None:
-            return None, [], g_cands + [x for x in h_cands if x is not None]
-        return best[1], best[2]
+            return None, [], watch
+        return best[1], best[2], None
 
     def allowed(m) -> bool:
         if m in root_sides and any(remaining[e] for e in root_ends):
             return False
-        if group_of is not None:
-            top = max(group_of[k] for k in ids if remaining[k] and k != root)
-            return group_of[m] == top
+        if keep_groups:
+            return group_of[m] == max(group_of[k] for k in ids if remaining[k] and k != root)
         return True
 
     heap = []
@@ -193,28 +189,28 @@ def docking_order(targets: dict, actions: list, root, grid, width: float, cell: 
     why = {}
 
     def check(m):
-        if m in found or not allowed(m):
+        """Push m on the heap if it can dock last now, else remember it and the nodes that may free it."""
+        if not allowed(m):
             pending.add(m)
             return
-        result = lane_for(m)
-        if result[0] is None:
+        lane, detail, watch = lane_for(m)
+        if lane is None:
             pending.add(m)
-            why[m] = result[1]
-            for n in result[2]:
+            why[m] = detail
+            for n in watch:
                 interest[n].add(m)
             return
         pending.discard(m)
-        found[m] = result
+        found[m] = (lane, detail)
         radial = float(np.hypot(*targets[m][:2]))
         heapq.heappush(heap, (-depth[m], -round(radial, 9), -rank[m], m))
 
-    left = {m: len(children[m]) for m in ids}
-    for m in ids:
-        if m != root and left[m] == 0:
+    left = Counter(a.to for a in act.values())  # children not yet removed
+    for m in act:
+        if left[m] == 0:
             check(m)
     removed = []
-    total = len(ids) - 1
-    while len(removed) < total:
+    while len(removed) < len(act):
         if not heap:
             for m in sorted(pending, key=id_key):
                 check(m)
@@ -228,28 +224,26 @@ def docking_order(targets: dict, actions: list, root, grid, width: float, cell: 
         _, _, _, m = heapq.heappop(heap)
         removed.append(m)
         remaining[m] = False
-        pending.discard(m)
         freed = []
         for n in holds[m]:
             count[n] -= 1
             if count[n] == 0:
                 freed.append(n)
-        fresh = _flood(grid, count, outside, [n for n in freed if _touches(grid, n, outside, border)])
+        seeds = [n for n in freed if n in border or any(v in outside for v in grid.neighbours(n))]
         recheck = set()
+        for n in flood(grid, seeds, unheld, outside):
+            recheck |= interest.pop(n, set())
         p = act[m].to
         if p != root:
             left[p] -= 1
             if left[p] == 0:
                 recheck.add(p)
-        for n in fresh:
-            recheck |= interest.pop(n, set())
         near = tree.query_ball_point(pts[rank[m]], 0.6 + 2 * cell)
         recheck |= {ids[i] for i in near if ids[i] in pending}
         for k in sorted(recheck, key=id_key):
             if remaining[k] and k not in found:
                 check(k)
     order = tuple(reversed(removed))
-    lanes = {m: found[m][0] for m in order}
     before = defaultdict(list)
     for m in order:
         a = act[m]
@@ -259,50 +253,5 @@ def docking_order(targets: dict, actions: list, root, grid, width: float, cell: 
             before[m].extend(sorted(root_sides, key=id_key))
         for k in found[m][1]:
             before[k].append(m)
-    return DockingOrder(order=order, lanes=lanes,
+    return DockingOrder(order=order, lanes={m: found[m][0] for m in order},
                         before={m: tuple(dict.fromkeys(before[m])) for m in order})
-
-
-def _topological(actions, root) -> list:
-    kids = defaultdict(list)
-    for a in actions:
-        kids[a.to].append(a.module)
-    out, queue = [], deque([root])
-    while queue:
-        u = queue.popleft()
-        for v in sorted(kids[u], key=id_key):
-            out.append(v)
-            queue.append(v)
-    return out
-
-
-def _touches(grid, n, outside, border) -> bool:
-    if n in border:
-        return True
-    for axis in (0, 1):
-        for sign in (1, -1):
-            m = grid.step(n, axis, sign)
-            if m is None or m in outside:
-                return True
-    return False
-
-
-def _flood(grid, count, outside: set, seeds) -> list:
-    """Grow ``outside`` over unheld nodes from ``seeds``; return the nodes added."""
-    added = []
-    queue = deque()
-    for s in seeds:
-        if s not in outside and count[s] == 0:
-            outside.add(s)
-            added.append(s)
-            queue.append(s)
-    while queue:
-        u = queue.popleft()
-        for axis in (0, 1):
-            for sign in (1, -1):
-                v = grid.step(u, axis, sign)
-                if v is not None and v not in outside and count[v] == 0:
-                    outside.add(v)
-                    added.append(v)
-                    queue.append(v)
-    return added

@@ -59,11 +59,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .geometry import wrap_angle
-from .model import Plan, id_key
+from .model import SCHEDULES, Plan, id_key
 
 __all__ = [
     "KINDS",
-    "MODES",
     "POSE_TOLERANCE",
     "DOCK_TOLERANCE",
     "TELEPORT_SECONDS",
@@ -75,9 +74,6 @@ __all__ = [
 
 KINDS = ("route", "start", "end", "speed", "turn_rate", "schedule", "order", "collision")
 """Violation kinds, in the order :func:`check_plan` reports them."""
-
-MODES = ("paper", "pipelined")
-"""Known :attr:`~smores_cli.model.Choreography.mode` values."""
 
 POSE_TOLERANCE = 1e-6
 """Metres (and radians) within which a route must start/end at a pose and stay docked."""
@@ -386,7 +382,7 @@ def _check_schedule(ctx: _Context) -> list:
     """One entry per action, ordered times, the makespan, docked modules at their targets."""
     ch = ctx.choreography
     out = []
-    if ch.mode not in MODES:
+    if ch.mode not in SCHEDULES:
         out.append(Violation("schedule", f"the choreography mode {ch.mode!r} is neither 'paper' nor 'pipelined'",
                              (), None))
     wanted = {(a.module, a.to): a for _, a in ctx.actions}

@@ -34,7 +34,6 @@ Both keep the root's LEFT/RIGHT docks before its TOP/BOTTOM approaches.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -42,20 +41,15 @@ from scipy.spatial import cKDTree
 
 from .assembly_order import docking_order
 from .errors import InputError, PlanningError
-from .geometry import compose, relative, wrap_angle
+from .geometry import compose, nearest_heading, relative, segment_gap
 from .joining import axis_heading, axis_of, join_grid
 from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
-from .spacetime import Grid, Reservations, clearance_radius, point_path_distance, search
+from .spacetime import Grid, Reservations, breadth_first, clearance_radius, flood, search
+from .staging import helper_points
 
-__all__ = ["MODES", "choreograph"]
+__all__ = ["choreograph"]
 
-MODES = SCHEDULES
 _MARGIN = 8  # grid cells beyond every start and target
-
-
-def nearest_heading(theta: float, target: float) -> float:
-    """The heading equal to ``target`` modulo 2 pi nearest ``theta`` (both rad)."""
-    return theta + float(wrap_angle(target - theta))
 
 
 class _Entity:
@@ -66,9 +60,9 @@ class _Entity:
 
 
 class _Planner:
-    def __init__(self, plan: Plan, kin: Kinematics, mode: str, progress=None):
+    def __init__(self, plan: Plan, kin: Kinematics, mode: str):
         a = plan.assignment
-        self.plan, self.kin, self.mode, self.progress = plan, kin, mode, progress
+        self.plan, self.kin, self.mode = plan, kin, mode
         self.width = w = a.unfolding.topology.module_width
         self.tau = kin.cell / kin.speed
         self.turn_steps = max(1, math.ceil((math.pi / 2) / kin.turn_rate / self.tau - 1e-9))
@@ -95,11 +89,11 @@ class _Planner:
             need = next(act.module for act in acts if act.helper is not None)
             raise PlanningError(f"module {need!r} docks with a LEFT/RIGHT face and needs a helper, but the floor has "
                                 "none", field="helpers", subject="poses")
-        self.order = docking_order(self.target, acts, self.root, grid, w, kin.cell,
-                                   self.group_of if self.mode == "paper" else None)
+        self.order = docking_order(self.target, self.plan.groups, self.root, grid, w, kin.cell,
+                                   keep_groups=self.mode == "paper")
         self.phases, self.phase_nodes, self.footprint, self.structure = {}, {}, {}, {}
         for m, lane in self.order.lanes.items():
-            self.phases[m] = _phase_paths(lane, grid, w, kin.cell)
+            self.phases[m] = lane.phases(grid, w, kin.cell)
             self.phase_nodes[m] = [grid.near_path(p, self.r) for p in self.phases[m]]
             self.footprint[m] = set().union(*self.phase_nodes[m])
             self.structure[m] = set(grid.near(lane.target[0], lane.target[1], self.r))
@@ -114,7 +108,7 @@ class _Planner:
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
             self.phase_nodes[u][pu].add(base + i)
             self.phase_nodes[v][pv].add(base + i)
-        self.res = Reservations(grid.size + len(tokens))
+        self.res = Reservations(grid.size, len(tokens))
         root_nodes = set(grid.near(0.0, 0.0, self.r))
         self.res.add_structure(root_nodes, 0)
         starts = {e: p for e, p in self.init.items() if e != self.root}
@@ -131,17 +125,13 @@ class _Planner:
                 self.evacuate(e, set())
 
     # -- moving idle entities out of the way ------------------------------------------------------------
-    def follow(self, e, path, hold: bool = True):
-        """Append a grid path (states from :func:`search`) to ``e``'s track (and hold its nodes)."""
-        ent, res, grid, tau = self.ent[e], self.res, self.grid, self.tau
+    def follow(self, e, path):
+        """Append a grid path (states from :func:`search`, held by :meth:`hold_path`) to ``e``'s track."""
+        ent, grid, tau = self.ent[e], self.grid, self.tau
         tb = ent.track
         first = None
         for (k1, n1, a1), (k2, n2, a2) in zip(path[:-1], path[1:]):
-            if hold:
-                res.hold(n1, k1, k2, (e,))
             if n2 != n1:
-                if hold:
-                    res.hold(n2, k1, k2, (e,))
                 tb.wait_until(k1 * tau)
                 x, y = grid.xy(n2)
                 tb.goto(k2 * tau, x, y, tb.pose[2])
@@ -160,25 +150,19 @@ class _Planner:
         """Send idle ``e`` to the nearest parking node out of the build zone it can reach; False if none."""
         res, grid = self.res, self.grid
         ent = self.ent[e]
-        seen, queue, cands = {ent.node}, deque([ent.node]), []
-        while queue and len(cands) < 6:
-            u = queue.popleft()
-            for axis in (0, 1):
-                for sign in (1, -1):
-                    v = grid.step(u, axis, sign)
-                    if v is None or v in seen or v in res.structure:
-                        continue
-                    seen.add(v)
-                    queue.append(v)
-                    d = res.idle.get(v)
-                    if v not in self.zone and v not in avoid and (d is None or d[0] == e):
-                        cands.append(v)
+        cands = []
+        for v, _ in breadth_first(grid, ent.node, lambda v: v not in res.structure):
+            d = res.idle.get(v)
+            if v != ent.node and v not in self.zone and v not in avoid and (d is None or d[0] == e):
+                cands.append(v)
+                if len(cands) == 6:
+                    break
         for p in cands:
             path = search(res, grid, e, ent.node, ent.axis, ent.since, p,
                           lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
             if path is None:
                 continue
-            res.clear_idle(e, path[0][0])
+            self.hold_path(e, path, path[-1][0])
             self.follow(e, path)
             ent.since = path[-1][0]
             res.set_idle(e, ent.node, ent.since)
@@ -188,21 +172,12 @@ class _Planner:
     def push_along(self, e, goal, owners) -> list:
         """Idle entities on a shortest static path from ``e`` to ``goal``: move them away (Push)."""
         res, grid = self.res, self.grid
-        start = self.ent[e].node
-        prev, queue = {start: None}, deque([start])
-        while queue:
-            u = queue.popleft()
+        for u, prev in breadth_first(grid, self.ent[e].node, lambda v: v not in res.structure):
             if u == goal:
                 break
-            for axis in (0, 1):
-                for sign in (1, -1):
-                    v = grid.step(u, axis, sign)
-                    if v is not None and v not in prev and v not in res.structure:
-                        prev[v] = u
-                        queue.append(v)
-        if goal not in prev:
+        else:
             return []
-        path, u = [], goal
+        path = []
         while u is not None:
             path.append(u)
             u = prev[u]
@@ -239,7 +214,7 @@ class _Planner:
             spans = [(t0, s_hi), (s_lo, dock_hi)]
             end_hi = dock_hi
         else:
-            h = lane.target[:2] + (w + 2 * c) * lane.normal
+            h = helper_points(lane.target, lane.normal, w, c)[0]
             hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
             at_h_lo, at_h_hi = s_lo + hleg, s_hi + q + hleg + half
             pick_lo = at_h_lo + c / va + kin.dock_time
@@ -260,42 +235,35 @@ class _Planner:
         phases = [sorted(n) for n in self.phase_nodes[m]]
         struct = sorted(self.structure[m])
         k = k_from
-        size = res.size
         for _ in range(5000):
             steps, k_struct, _ = self.timeline(m, helper, k, t_ready)
-            bad = None
-            for nodes, (k0, k1) in zip(phases, steps):
-                for node in nodes:
-                    table = res.busy if node < self.grid.size else res.offgrid
-                    for kk in range(k0, k1):
-                        v = table.get(kk * size + node)
-                        if v is not None and not any(o in v for o in owners):
-                            bad = kk - k0 + k  # the window must open later than this
-                            break
-                    if bad is not None:
-                        break
-                if bad is not None:
-                    break
+            bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps) for node in nodes
+                        for kk in [res.clash(node, k0, k1, owners)] if kk is not None), None)
             if bad is None:
                 if all(res.forever_free(n, k_struct, owners) for n in struct):
                     return k
                 k += 1
             else:
-                k = max(k + 1, bad + 1)
+                k = max(k + 1, bad + 1)  # the window must open later than the clash
         raise PlanningError(f"module {m!r} finds no free window to dock to {self.actions[m].to!r}", field="groups")
 
     def route_to(self, e, goal, k_w, m):
-        """A* for ``e`` to ``goal``, leaving just in time; returns (path, arrival)."""
+        """A* for ``e`` to ``goal`` (for action ``m``), leaving just in time to be there by step ``k_w``.
+
+        Returns the grid path (states of :func:`search`) arriving earliest, or
+        ``None`` if somebody stands at the goal or no path is found.
+        """
         res, ent = self.res, self.ent[e]
+        d = res.idle.get(goal)
+        if d is not None and d[0] != e:
+            return None  # somebody stands there: push it first
         di, dj = self.grid.manhattan(ent.node, goal)
         est = di + dj + 2 * self.turn_steps + 2
+
         def accept(k):
             return k >= k_w or res.open(goal, k, k_w, (e,))
         best = None
         allow = self.footprint[m]
-        d = res.idle.get(goal)
-        if d is not None and d[0] != e:
-            return None  # somebody stands there: push it first
         for avoid, cap in ((self.future, 800), (None, 6000)):  # keep off where later modules dock, if possible
             for k_dep in dict.fromkeys((max(ent.since, k_w - est), max(ent.since, k_w - 2 * est), ent.since)):
                 path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
@@ -311,10 +279,9 @@ class _Planner:
         act, lane = self.actions[m], self.order.lanes[m]
         t_ready = max((self.docked[d] for d in self.order.before[m]), default=0.0)
         k_barrier = 0
-        if self.mode == "paper":
-            g = self.group_of[m]
-            prev = [x for x, gi in self.group_of.items() if gi == g - 1]
-            k_barrier = math.ceil(max((self.docked[x] for x in prev), default=0.0) / self.tau - 1e-9)
+        if self.mode == "paper" and self.group_of[m] > 0:
+            prev = self.plan.groups[self.group_of[m] - 1].actions
+            k_barrier = math.ceil(max(self.docked[x.module] for x in prev) / self.tau - 1e-9)
         helper = None
         if act.helper is not None:
             def eta(h):
@@ -328,7 +295,7 @@ class _Planner:
                 raise PlanningError(f"{d[0]!r} stands where module {m!r} docks to {act.to!r} and finds no way out "
                                     "of the build zone", field="groups")
         movers = [m] if helper is None else [m, helper]
-        k_min = max([self.ent[e].since for e in movers] + [k_barrier, self.k_join])
+        k_min = max([self.ent[e].since for e in movers] + [k_barrier])
         pre = self.timeline(m, helper, 0, 0.0)[1]
         k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
         pushed, flip, tried_flip = 0, False, False
@@ -389,7 +356,7 @@ class _Planner:
             self.res.set_idle(e, ent.node, k)
 
     def hold_path(self, e, path, k_w):
-        """Hold a route to a staging node and the wait there till ``k_w``; the mover leaves its idle node."""
+        """Hold a grid path and the wait at its end till step ``k_w``; the mover leaves its idle node."""
         idle = self.res.clear_idle(e, path[0][0])
         entries = [] if idle is None else [(idle[0], idle[1], path[0][0])]
         for (k1, n1, _), (k2, n2, _) in zip(path[:-1], path[1:]):
@@ -404,70 +371,76 @@ class _Planner:
     def unhold(self, held):
         """Undo :meth:`hold_path`."""
         e, entries, idle = held
-        res = self.res
         for n, k0, k1 in entries:
-            for k in range(k0, k1):
-                key = k * res.size + n
-                v = res.busy.get(key)
-                if v is not None:
-                    rest = tuple(o for o in v if o != e)
-                    if rest:
-                        res.busy[key] = rest
-                    else:
-                        del res.busy[key]
+            self.res.release(n, k0, k1, e)
         if idle is not None:
-            res.set_idle(e, idle[0], idle[1])
+            self.res.set_idle(e, idle[0], idle[1])
+
+    def to_staging(self, m):
+        """The module's leg from its staging node to S and its turn to the target heading (Eq. 6's outcome)."""
+        kin, lane = self.kin, self.order.lanes[m]
+        s, mb = lane.staging, self.ent[m].track
+        mb.face_towards(s[0], s[1], kin.turn_rate)
+        mb.drive_to(s[0], s[1], kin.speed)
+        mb.turn_to(nearest_heading(mb.pose[2], lane.target[2]), kin.turn_rate)
+        return mb
+
+    def dock_alone(self, m, t_ready):
+        """Tracks of a TOP/BOTTOM dock: to S, straight approach, dock.  Returns its times (s)."""
+        kin, t = self.kin, self.order.lanes[m].target
+        mb = self.to_staging(m)
+        approach = max(mb.t, t_ready)
+        mb.wait_until(approach)
+        mb.drive_to(t[0], t[1], kin.approach_speed)
+        docked = mb.t + kin.dock_time
+        mb.wait_until(docked)
+        return approach, docked, docked, None, None
+
+    def push_home(self, m, helper, t_ready):
+        """Tracks of a LEFT/RIGHT dock (Sec. 5.3.3): the module to S; the helper to H, approach, dock to it,
+        push it home, undock, back to its staging node.  Returns (approach, docked, end, pickup, release)."""
+        kin, lane, w = self.kin, self.order.lanes[m], self.width
+        t = lane.target
+        mb = self.to_staging(m)
+        hb = self.ent[helper].track
+        hx, px, home = helper_points(t, lane.normal, w, kin.cell)
+        hb.wait_until(mb.t)
+        hb.face_towards(hx[0], hx[1], kin.turn_rate)
+        hb.drive_to(hx[0], hx[1], kin.speed)
+        hb.turn_to(nearest_heading(hb.pose[2], math.atan2(-lane.normal[1], -lane.normal[0])), kin.turn_rate)
+        hb.drive_to(px[0], px[1], kin.approach_speed)
+        pickup = hb.t + kin.dock_time
+        approach = max(pickup, t_ready)
+        for b in (hb, mb):
+            b.wait_until(approach)
+        mb.drive_to(t[0], t[1], kin.approach_speed)
+        hb.drive_to(home[0], home[1], kin.approach_speed)
+        docked = mb.t + kin.dock_time
+        mb.wait_until(docked)
+        release = docked + kin.dock_time
+        hb.wait_until(release)
+        hb.drive_to(hx[0], hx[1], kin.speed)
+        gx, gy = self.grid.xy(lane.helper_node)
+        hb.face_towards(gx, gy, kin.turn_rate)
+        hb.drive_to(gx, gy, kin.speed)
+        hb.turn_to(axis_heading(hb.pose[2]), kin.turn_rate)
+        return approach, docked, hb.t, pickup, release
 
     def commit(self, m, helper, paths, k_w, t_ready):
-        kin, res, grid, w, tau = self.kin, self.res, self.grid, self.width, self.tau
-        c = kin.cell
+        """Write the action's tracks, hold its manoeuvre's nodes and its structure; its schedule entry."""
+        res, tau = self.res, self.tau
         lane = self.order.lanes[m]
         owners = (m,) if helper is None else (m, helper)
         firsts = []
         for e in paths:  # their nodes are held already (hold_path)
-            first = self.follow(e, paths[e], hold=False)
+            first = self.follow(e, paths[e])
             self.ent[e].track.wait_until(k_w * tau)
             firsts.append(k_w if first is None else first)
         start = min(firsts) * tau
-        t = lane.target
-        s = lane.staging
-        mb = self.ent[m].track
-        mb.face_towards(s[0], s[1], kin.turn_rate)
-        mb.drive_to(s[0], s[1], kin.speed)
-        mb.turn_to(nearest_heading(mb.pose[2], t[2]), kin.turn_rate)
-        pickup = release = None
         if helper is None:
-            approach = max(mb.t, t_ready)
-            mb.wait_until(approach)
-            mb.drive_to(t[0], t[1], kin.approach_speed)
-            docked = mb.t + kin.dock_time
-            mb.wait_until(docked)
-            end = docked
+            approach, docked, end, pickup, release = self.dock_alone(m, t_ready)
         else:
-            hb = self.ent[helper].track
-            hx = t[:2] + (w + 2 * c) * lane.normal
-            px = t[:2] + (w + c) * lane.normal
-            hb.wait_until(mb.t)
-            hb.face_towards(hx[0], hx[1], kin.turn_rate)
-            hb.drive_to(hx[0], hx[1], kin.speed)
-            hb.turn_to(nearest_heading(hb.pose[2], math.atan2(-lane.normal[1], -lane.normal[0])), kin.turn_rate)
-            hb.drive_to(px[0], px[1], kin.approach_speed)
-            pickup = hb.t + kin.dock_time
-            approach = max(pickup, t_ready)
-            for b in (hb, mb):
-                b.wait_until(approach)
-            mb.drive_to(t[0], t[1], kin.approach_speed)
-            hb.drive_to(t[0] + w * lane.normal[0], t[1] + w * lane.normal[1], kin.approach_speed)
-            docked = mb.t + kin.dock_time
-            mb.wait_until(docked)
-            release = docked + kin.dock_time
-            hb.wait_until(release)
-            hb.drive_to(hx[0], hx[1], kin.speed)
-            gx, gy = grid.xy(lane.helper_node)
-            hb.face_towards(gx, gy, kin.turn_rate)
-            hb.drive_to(gx, gy, kin.speed)
-            hb.turn_to(axis_heading(hb.pose[2]), kin.turn_rate)
-            end = hb.t
+            approach, docked, end, pickup, release = self.push_home(m, helper, t_ready)
         steps, k_struct, k_end = self.timeline(m, helper, k_w, t_ready)
         if math.ceil(docked / tau - 1e-9) > k_struct or math.ceil(end / tau - 1e-9) > k_end:
             raise AssertionError("manoeuvre outlasts its window")  # pragma: no cover - bounds are worst cases
@@ -486,10 +459,9 @@ class _Planner:
             ent.track.wait_until(k_end * tau)
             ent.since = k_end
             res.set_idle(helper, ent.node, k_end)
-            if not res.forever_free(ent.node, k_end, (helper,)):
-                if not self.evacuate(helper, set()):
-                    raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
-                                        field="helpers")
+            if not res.forever_free(ent.node, k_end, (helper,)) and not self.evacuate(helper, set()):
+                raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
+                                    field="helpers")
         self.docked[m] = docked
         return ScheduledAction(m, self.actions[m].to, start, approach, docked, helper, pickup, release)
 
@@ -497,19 +469,12 @@ class _Planner:
     def run(self) -> Choreography:
         self.prepare()
         self.docked = {self.root: 0.0}
-        timing = {}
-        n = len(self.order.order)
-        for i, m in enumerate(self.order.order):
-            timing[m] = self.dock(m)
-            if self.progress is not None:
-                self.progress(i + 1, n)
+        timing = {m: self.dock(m) for m in self.order.order}
         a = self.plan.assignment
-        routes = {self.root: self.world_route(self.root, np.array([[0.0, 0.0, 0.0, 0.0]]))}
-        for e in self.ent:
-            routes[e] = self.world_route(e, self.ent[e].track.array())
+        routes = {e: self.world_route(e, np.zeros((1, 4)) if e == self.root else self.ent[e].track.array())
+                  for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
         schedule = tuple(timing[act.module] for g in self.plan.groups for act in g.actions)
         makespan = max((s.docked for s in schedule), default=0.0)
-        routes = {e: routes[e] for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
         return Choreography(routes=routes, schedule=schedule, makespan=makespan, kinematics=self.kin,
                             mode=self.mode)
 
@@ -535,18 +500,6 @@ def _passes(path, node, k0, k1) -> bool:
     return path[-1][1] == node and path[-1][0] < k1
 
 
-def _phase_paths(lane, grid, width: float, cell: float) -> list:
-    """Polylines swept by an action's phases: the module's leg G -> S and approach S -> T; with a helper
-    also its leg G_h -> H, its approach and push H -> T + (w + c) n -> T + w n, and its way back."""
-    t, n = lane.target[:2], lane.normal
-    g, s = grid.xy(lane.node), lane.staging
-    out = [np.array([g, s]), np.array([s, t])]
-    if lane.helper_node is not None:
-        gh, h = grid.xy(lane.helper_node), t + (width + 2 * cell) * n
-        out += [np.array([gh, h]), np.array([h, t + width * n]), np.array([t + width * n, h, gh])]
-    return out
-
-
 def _conflicts(phases: dict, width: float) -> list:
     """Pairs ``((m, i), (k, j))`` of phases of two actions whose paths come closer than w."""
     segs, owner = [], []
@@ -565,56 +518,23 @@ def _conflicts(phases: dict, width: float) -> list:
         u, v = owner[i], owner[j]
         if u[0] == v[0] or (u, v) in pairs or (v, u) in pairs:
             continue
-        (a, b), (p, q) = segs[i], segs[j]
-        d = min(point_path_distance(np.array([p, q]), np.array([a, b])).min(),
-                point_path_distance(np.array([a, b]), np.array([p, q])).min())
-        if d < width - 1e-9 or _cross(a, b, p, q):
+        if segment_gap(*segs[i], *segs[j]) < width - 1e-9:
             pairs.add((u, v) if (id_key(u[0]), u[1]) <= (id_key(v[0]), v[1]) else (v, u))
     return sorted(pairs, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
 
 
-def _cross(a, b, p, q) -> bool:
-    def orient(u, v, w_):
-        return (v[0] - u[0]) * (w_[1] - u[1]) - (v[1] - u[1]) * (w_[0] - u[0])
-    return orient(a, b, p) * orient(a, b, q) < 0 and orient(p, q, a) * orient(p, q, b) < 0
-
-
 def _enclosed(grid, targets: dict, r: float) -> set:
     """Nodes shut in by the finished structure (not reachable from the grid's border around it)."""
-    held = set()
-    for t in targets.values():
-        held.update(grid.near(t[0], t[1], r))
-    seen = set()
-    queue = deque()
-    for i in range(grid.i0, grid.i0 + grid.ni):
-        for j in (grid.j0, grid.j0 + grid.nj - 1):
-            queue.append(grid.node(i, j))
-    for j in range(grid.j0, grid.j0 + grid.nj):
-        for i in (grid.i0, grid.i0 + grid.ni - 1):
-            queue.append(grid.node(i, j))
-    seen.update(queue)
-    while queue:
-        u = queue.popleft()
-        for axis in (0, 1):
-            for sign in (1, -1):
-                v = grid.step(u, axis, sign)
-                if v is not None and v not in seen and v not in held:
-                    seen.add(v)
-                    queue.append(v)
-    pts = [p for t in targets.values() for p in [t[:2]]]
-    lo = np.min(pts, axis=0)
-    hi = np.max(pts, axis=0)
-    out = set()
-    for i in range(math.floor(lo[0] / grid.cell), math.ceil(hi[0] / grid.cell) + 1):
-        for j in range(math.floor(lo[1] / grid.cell), math.ceil(hi[1] / grid.cell) + 1):
-            n = grid.node(i, j)
-            if n is not None and n not in seen and n not in held:
-                out.add(n)
-    return out
+    held = {n for t in targets.values() for n in grid.near(t[0], t[1], r)}
+    outside = set()
+    flood(grid, sorted(grid.border()), lambda n: n not in held, outside)
+    pts = np.array([t[:2] for t in targets.values()])
+    (i0, j0), (i1, j1) = np.floor(pts.min(axis=0) / grid.cell), np.ceil(pts.max(axis=0) / grid.cell)
+    inside = (grid.node(i, j) for i in range(int(i0), int(i1) + 1) for j in range(int(j0), int(j1) + 1))
+    return {n for n in inside if n is not None and n not in outside and n not in held}
 
 
-def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined",
-                progress=None) -> Plan:
+def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined") -> Plan:
     """Plan every module's route and the docking schedule (Sec. 5.2-5.3).
 
     Parameters
@@ -624,8 +544,6 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     kinematics : Kinematics
         Speed and turn-rate limits (m/s, rad/s), approach speed, dock time, grid cell.
     mode : {"pipelined", "paper"}
-    progress : callable, optional
-        ``progress(done, total)`` after each action is routed.
 
     Returns
     -------
@@ -639,13 +557,13 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     PlanningError
         If no collision-free schedule is found; the message names the modules.
     """
-    if mode not in MODES:
-        raise InputError(f"unknown schedule {mode!r}", field="schedule", expected=" or ".join(MODES))
+    if mode not in SCHEDULES:
+        raise InputError(f"unknown schedule {mode!r}", field="schedule", expected=" or ".join(SCHEDULES))
     width = plan.assignment.unfolding.topology.module_width
     if kinematics.cell < width:
         raise InputError(f"grid cell {kinematics.cell} m is smaller than the module width {width} m", field="cell",
                          expected=f"a cell of at least {width} m")
-    chor = _Planner(plan, kinematics, mode, progress).run()
+    chor = _Planner(plan, kinematics, mode).run()
     helper_of = {s.module: s.helper for s in chor.schedule}
     groups = tuple(replace(g, actions=tuple(replace(act, helper=helper_of[act.module]) for act in g.actions))
                    for g in plan.groups)

@@ -68,13 +68,15 @@ spanning_option = click.option("--spanning-tree", is_flag=True,
                                help="Drop connections that close loops (reported) instead of rejecting the topology.")
 input_path = click.Path(dir_okay=False, allow_dash=True)
 _KIN = Kinematics()
-_ROUTING = [
-    click.option("--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
-                 help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as "
-                      "the parent is in place."),
-    click.option("--routes/--no-routes", default=False, show_default=True,
-                 help="Also plan collision-free routes and the timed docking schedule (experimental: the "
-                      "default turns to --routes once routing is complete)."),
+_SCHEDULE = click.option(
+    "--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
+    help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as the parent is "
+         "in place.")
+_ROUTES_FLAG = click.option(
+    "--routes/--no-routes", default=False, show_default=True,
+    help="Also plan collision-free routes and the timed docking schedule (experimental: the default turns to "
+         "--routes once routing is complete).")
+_LIMITS = [
     click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.speed, show_default=True,
                  help="Maximum linear speed, m/s."),
     click.option("--turn-rate", type=click.FloatRange(min=0, min_open=True), default=_KIN.turn_rate,
@@ -100,7 +102,7 @@ def routing_options(fn=None, *, flag=True):
                          cell=cell)
         return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin}, **kwargs)
 
-    for opt in reversed(_ROUTING if flag else [o for i, o in enumerate(_ROUTING) if i != 1]):
+    for opt in reversed([_SCHEDULE] + ([_ROUTES_FLAG] if flag else []) + _LIMITS):
         wrapper = opt(wrapper)
     return wrapper
 

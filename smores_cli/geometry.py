@@ -48,6 +48,9 @@ __all__ = [
     "wrap_angle",
     "compose",
     "relative",
+    "nearest_heading",
+    "point_path_distance",
+    "segment_gap",
 ]
 
 
@@ -167,3 +170,34 @@ def relative(base: np.ndarray, world: np.ndarray) -> np.ndarray:
     out[:, 1] = -s * dx + c * dy
     out[:, 2] = wrap_angle(world[:, 2] - base[2])
     return out
+
+
+def nearest_heading(theta: float, target: float) -> float:
+    """The heading equal to ``target`` modulo 2 pi nearest ``theta`` (both rad)."""
+    return theta + float(wrap_angle(target - theta))
+
+
+def point_path_distance(pts: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 2) to the polyline ``path`` (k, 2), metres."""
+    pts = np.atleast_2d(np.asarray(pts, dtype=float))
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if len(path) == 1:
+        return np.linalg.norm(pts - path[0], axis=1)
+    best = np.full(len(pts), np.inf)
+    for a, b in zip(path[:-1], path[1:]):
+        ab = b - a
+        L = float(ab @ ab)
+        s = np.clip(((pts - a) @ ab) / L, 0.0, 1.0) if L > 0 else np.zeros(len(pts))
+        best = np.minimum(best, np.linalg.norm(pts - (a + s[:, None] * ab), axis=1))
+    return best
+
+
+def segment_gap(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    """Least distance between segments ``ab`` and ``pq`` (metres); 0 if they cross."""
+    def orient(u, v, x):
+        return (v[0] - u[0]) * (x[1] - u[1]) - (v[1] - u[1]) * (x[0] - u[0])
+
+    if orient(a, b, p) * orient(a, b, q) < 0 and orient(p, q, a) * orient(p, q, b) < 0:
+        return 0.0
+    return float(min(point_path_distance(np.array([p, q]), np.array([a, b])).min(),
+                     point_path_distance(np.array([a, b]), np.array([p, q])).min()))

@@ -68,14 +68,15 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
     near = kd.query_ball_point(xy, r=2 * radius + width)
     slot = (3 * math.pi / 4) / kin.turn_rate + radius / kin.speed
     for slots in range(1, max_slots + 1):
-        result = _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots)
-        if isinstance(result, tuple):
-            return result
-    raise PlanningError(f"module {result!r} cannot join the routing grid without coming closer than {width} m "
+        joined, stuck = _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots)
+        if joined is not None:
+            return joined
+    raise PlanningError(f"module {stuck!r} cannot join the routing grid without coming closer than {width} m "
                         "to another module", field="modules", subject="poses")
 
 
 def _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots):
+    """``((tracks, nodes, t_end), None)`` with ``slots`` slots, or ``(None, id)`` of the first that cannot join."""
     t_end = slots * slot
     taken = set(blocked)
     tracks, nodes, arrays = {}, {}, {}
@@ -102,8 +103,8 @@ def _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots):
             if best:
                 break
         if best is None:
-            return e
+            return None, e
         node, tb, arr = best
         taken.add(node)
         tracks[e], nodes[e], arrays[e] = tb, node, arr
-    return tracks, nodes, t_end
+    return (tracks, nodes, t_end), None

@@ -293,9 +293,9 @@ class ScheduledAction:
     ``start``: the module (or its helper) starts moving for this action;
     ``approach``: its final straight approach begins; ``docked``: it is docked.
     For an action with a helper (Sec. 5.3.3), ``pickup`` is when the helper
-    has docked to the module and starts carrying it and ``release`` when it
-    undocks after the module is docked: in between the two move as one body,
-    one module width apart.
+    has docked to the module (lifting it, ready to push it home) and
+    ``release`` when it undocks after the module is docked: in between the two
+    move as one body, one module width apart.
     """
 
     module: ModuleId

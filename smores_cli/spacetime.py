@@ -37,10 +37,13 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import deque
 
 import numpy as np
 
-__all__ = ["Grid", "Reservations", "search", "clearance_radius"]
+from .geometry import point_path_distance
+
+__all__ = ["Grid", "Reservations", "search", "clearance_radius", "flood", "breadth_first"]
 
 
 def clearance_radius(width: float, cell: float) -> float:
@@ -64,6 +67,12 @@ class Grid:
         self.i0, self.j0 = int(lo[0]), int(lo[1])
         self.ni, self.nj = int(hi[0]) - self.i0 + 1, int(hi[1]) - self.j0 + 1
         self.size = self.ni * self.nj
+        ni, nj = self.ni, self.nj
+        # along[axis][node]: the neighbours one cell either way along that axis (None off the grid)
+        self.along = (
+            [(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
+            [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)],
+        )
 
     def node(self, i: int, j: int) -> int | None:
         """The node at lattice ``(i, j)``, or ``None`` outside the grid."""
@@ -83,8 +92,15 @@ class Grid:
 
     def step(self, node: int, axis: int, sign: int) -> int | None:
         """The neighbour one cell along ``axis`` (0: x, 1: y) in direction ``sign``."""
-        i, j = self.ij(node)
-        return self.node(i + sign, j) if axis == 0 else self.node(i, j + sign)
+        return self.along[axis][node][0 if sign > 0 else 1]
+
+    def neighbours(self, node: int) -> list:
+        """The (up to four) nodes one cell away."""
+        return [m for axis in (0, 1) for m in self.along[axis][node] if m is not None]
+
+    def border(self) -> set:
+        """Nodes on the edge of the grid."""
+        return {n for n in range(self.size) if len(self.neighbours(n)) < 4}
 
     def near(self, x: float, y: float, radius: float) -> list:
         """Nodes closer than ``radius`` to ``(x, y)``, nearest first (ties by number)."""
@@ -122,19 +138,34 @@ class Grid:
         return abs(ai - bi), abs(aj - bj)
 
 
-def point_path_distance(pts: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """Distance of each point (n, 2) to the polyline ``path`` (k, 2), metres."""
-    pts = np.atleast_2d(pts)
-    path = np.atleast_2d(path)
-    if len(path) == 1:
-        return np.linalg.norm(pts - path[0], axis=1)
-    best = np.full(len(pts), np.inf)
-    for a, b in zip(path[:-1], path[1:]):
-        ab = b - a
-        L = float(ab @ ab)
-        s = np.clip(((pts - a) @ ab) / L, 0.0, 1.0) if L > 0 else np.zeros(len(pts))
-        best = np.minimum(best, np.linalg.norm(pts - (a + s[:, None] * ab), axis=1))
-    return best
+def flood(grid: Grid, seeds, passable, reached: set) -> list:
+    """Grow ``reached`` from ``seeds`` over nodes where ``passable(node)``; return the nodes added, in order."""
+    added = [n for n in dict.fromkeys(seeds) if n not in reached and passable(n)]
+    reached.update(added)
+    queue = deque(added)
+    while queue:
+        for v in grid.neighbours(queue.popleft()):
+            if v not in reached and passable(v):
+                reached.add(v)
+                added.append(v)
+                queue.append(v)
+    return added
+
+
+def breadth_first(grid: Grid, start: int, passable):
+    """Nodes reachable from ``start`` over ``passable`` nodes, nearest first.
+
+    Yields ``(node, prev)``: ``prev`` maps every node seen so far to the one it
+    was reached from (``start`` to ``None``), so a path can be read back.
+    """
+    prev, queue = {start: None}, deque([start])
+    while queue:
+        u = queue.popleft()
+        yield u, prev
+        for v in grid.neighbours(u):
+            if v not in prev and passable(v):
+                prev[v] = u
+                queue.append(v)
 
 
 class Reservations:
@@ -142,13 +173,16 @@ class Reservations:
 
     Parameters
     ----------
-    size : int
-        Number of nodes, grid nodes first; numbers from ``Grid.size`` on are
-        *virtual* nodes, shared tokens that keep two manoeuvres apart in time.
+    nodes : int
+        Number of grid nodes (``Grid.size``).
+    virtual : int
+        Number of *virtual* nodes, numbered from ``nodes`` on: shared tokens
+        that keep two manoeuvres apart in time.
     """
 
-    def __init__(self, size: int):
-        self.size = size
+    def __init__(self, nodes: int, virtual: int = 0):
+        self.nodes = nodes
+        self.size = nodes + virtual
         self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
@@ -157,7 +191,7 @@ class Reservations:
         self.structure: dict = {}  # node -> first step it is held for ever
 
     def free(self, node: int, k: int, owner) -> bool:
-        """Whether ``owner`` may hold ``node`` during step ``k``."""
+        """Whether ``owner`` may hold ``node`` (on the grid) during step ``k``."""
         key = k * self.size + node
         v = self.busy.get(key)
         if v is not None and owner not in v:
@@ -171,16 +205,30 @@ class Reservations:
         d = self.idle.get(node)
         return d is None or d[0] == owner or d[1] > k
 
-    def open(self, node: int, k0: int, k1: int, owners) -> bool:
-        """No busy or idle holder other than ``owners`` on ``node`` in steps ``[k0, k1)`` (structure ignored)."""
+    def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
+        """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
         size = self.size
         for k in range(k0, k1):
-            for table in (self.busy, self.offgrid):
-                v = table.get(k * size + node)
-                if v is not None and not any(o in v for o in owners):
-                    return False
+            v = table.get(k * size + node)
+            if v is not None and not any(o in v for o in owners):
+                return k
+        return None
+
+    def open(self, node: int, k0: int, k1: int, owners) -> bool:
+        """No busy, off-grid or idle holder but ``owners`` on ``node`` in steps ``[k0, k1)`` (structure ignored)."""
+        if self._taken(self.busy, node, k0, k1, owners) is not None \
+                or self._taken(self.offgrid, node, k0, k1, owners) is not None:
+            return False
         d = self.idle.get(node)
         return d is None or d[0] in owners or d[1] >= k1
+
+    def clash(self, node: int, k0: int, k1: int, owners) -> int | None:
+        """First step in ``[k0, k1)`` at which a manoeuvre of ``owners`` may not hold ``node``.
+
+        A grid node clashes with modules on the grid; a virtual node with the
+        other manoeuvre it stands for.
+        """
+        return self._taken(self.busy if node < self.nodes else self.offgrid, node, k0, k1, owners)
 
     def hold(self, node: int, k0: int, k1: int, owners: tuple, offgrid: bool = False):
         """``owners`` hold ``node`` during steps ``[k0, k1)`` (on the grid, or by a manoeuvre off it)."""
@@ -193,14 +241,23 @@ class Reservations:
         if not offgrid and k1 > k0 and self.last.get(node, -1) < k1 - 1:
             self.last[node] = k1 - 1
 
+    def release(self, node: int, k0: int, k1: int, owner):
+        """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
+        size = self.size
+        for k in range(k0, k1):
+            key = k * size + node
+            v = self.busy.get(key)
+            if v is not None:
+                rest = tuple(o for o in v if o != owner)
+                if rest:
+                    self.busy[key] = rest
+                else:
+                    del self.busy[key]
+
     def forever_free(self, node: int, k: int, owners=()) -> bool:
-        """Nobody but ``owners`` holds ``node`` at step ``k`` or later (busy or idle)."""
-        if self.last.get(node, -1) >= k:
-            size = self.size
-            for kk in range(k, self.last[node] + 1):
-                v = self.busy.get(kk * size + node)
-                if v is not None and not any(o in v for o in owners):
-                    return False
+        """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle)."""
+        if self._taken(self.busy, node, k, self.last.get(node, -1) + 1, owners) is not None:
+            return False
         d = self.idle.get(node)
         return d is None or d[0] in owners
 
@@ -246,9 +303,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         ``None`` if none is found within ``max_expansions`` expansions.
     """
     gi, gj = divmod(goal, grid.nj)
-    nj, ni = grid.nj, grid.ni
-    size = res.size
-    busy, offgrid, structure, idle = res.busy, res.offgrid, res.structure, res.idle
+    nj = grid.nj
+    free = res.free
 
     def h(n, a):
         ci, cj = divmod(n, nj)
@@ -257,20 +313,6 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
             return di + dj + turn_steps
         return di + dj
 
-    def free(n, k):
-        key = k * size + n
-        v = busy.get(key)
-        if v is not None and owner not in v:
-            return False
-        v = offgrid.get(key)
-        if v is not None and owner not in v:
-            return False
-        st = structure.get(n)
-        if st is not None and st <= k:
-            return False
-        d = idle.get(n)
-        return d is None or d[0] == owner or d[1] > k
-
     h0 = h(node, axis)
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
     start = (node, axis, k0)
@@ -278,7 +320,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     parent = {start: None}
     count = 0
     expansions = 0
-    pop, push = heapq.heappop, heapq.heappush
+    pop, push, along = heapq.heappop, heapq.heappush, grid.along
     while heap:
         _, _, _, state = pop(heap)
         n, a, k = state
@@ -291,20 +333,14 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         expansions += 1
         if expansions > max_expansions:
             return None
-        if k >= limit or not free(n, k):
+        if k >= limit or not free(n, k, owner):
             continue
         k1 = k + 1
         succ = [(n, a, k1)]
-        if a == 0:
-            ci = n // nj
-            nbrs = (n + nj if ci + 1 < ni else None, n - nj if ci > 0 else None)
-        else:
-            cj = n % nj
-            nbrs = (n + 1 if cj + 1 < nj else None, n - 1 if cj > 0 else None)
-        for m in nbrs:
-            if m is not None and free(m, k) and (avoid is None or m not in avoid or m in allow):
+        for m in along[a][n]:
+            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow):
                 succ.append((m, a, k1))
-        if all(free(n, kk) for kk in range(k1, k + turn_steps)):
+        if all(free(n, kk, owner) for kk in range(k1, k + turn_steps)):
             succ.append((n, 1 - a, k + turn_steps))
         for st in succ:
             if st in parent:

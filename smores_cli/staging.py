@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Lane", "lane_points", "segment_distance"]
+__all__ = ["Lane", "lane_points", "helper_points"]
 
 
 @dataclass(frozen=True)
@@ -54,16 +54,27 @@ class Lane:
     node: int
     helper_node: int | None = None
 
-    def module_path(self, grid) -> np.ndarray:
-        """The module's polyline G -> S -> T."""
-        return np.array([grid.xy(self.node), self.staging, self.target[:2]])
+    def phases(self, grid, width: float, cell: float) -> list:
+        """Polylines swept by the action's phases, in order (metres).
 
-    def helper_path(self, grid, width: float, cell: float) -> np.ndarray | None:
-        """The helper's polyline G_h -> H -> T + w n, or ``None`` without a helper."""
-        if self.helper_node is None:
-            return None
-        t, n = self.target[:2], self.normal
-        return np.array([grid.xy(self.helper_node), t + (width + 2 * cell) * n, t + width * n])
+        The module's leg G -> S and its approach S -> T; with a helper also the
+        helper's leg G_h -> H, its approach and push H -> T + (w + c) n -> T + w n,
+        and its way back T + w n -> H -> G_h.
+        """
+        t = self.target[:2]
+        out = [np.array([grid.xy(self.node), self.staging]), np.array([self.staging, t])]
+        if self.helper_node is not None:
+            h, _, home = helper_points(t, self.normal, width, cell)
+            gh = grid.xy(self.helper_node)
+            out += [np.array([gh, h]), np.array([h, home]), np.array([home, h, gh])]
+        return out
+
+
+def helper_points(target: np.ndarray, normal: np.ndarray, width: float, cell: float) -> tuple:
+    """(H, P, home) of a helped action: where the helper stages, where it docks to the module, and where
+    it is when the module is home (T + (w + 2c) n, T + (w + c) n, T + w n; metres)."""
+    t = np.asarray(target[:2], dtype=float)
+    return t + (width + 2 * cell) * normal, t + (width + cell) * normal, t + width * normal
 
 
 def lane_points(target: np.ndarray, parent: np.ndarray, cell: float, width: float) -> tuple:
@@ -71,12 +82,4 @@ def lane_points(target: np.ndarray, parent: np.ndarray, cell: float, width: floa
     d = np.asarray(target[:2], dtype=float) - np.asarray(parent[:2], dtype=float)
     n = d / np.linalg.norm(d)
     t = np.asarray(target[:2], dtype=float)
-    return n, t + cell * n, t + (width + 2 * cell) * n
-
-
-def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Distance from point ``p`` to segment ``ab`` (metres)."""
-    ab = b - a
-    L = float(ab @ ab)
-    s = 0.0 if L == 0 else min(1.0, max(0.0, float((p - a) @ ab) / L))
-    return float(np.linalg.norm(p - (a + s * ab)))
+    return n, t + cell * n, helper_points(t, n, width, cell)[0]

@@ -7,22 +7,21 @@ from hypothesis import strategies as st
 
 from smores_cli.assembly_order import docking_order
 from smores_cli.errors import PlanningError
-from smores_cli.geometry import relative
 from smores_cli.generation import random_floor, random_topology
+from smores_cli.geometry import point_path_distance, relative
 from smores_cli.model import Connection, Face, Topology
 from smores_cli.planning import plan
-from smores_cli.spacetime import Grid, point_path_distance
+from smores_cli.spacetime import Grid
 
 
-def _order(topology, helpers=2, mode=None):
+def _order(topology, helpers=2):
     p = plan(topology, random_floor(len(topology.modules), 1, helpers=helpers))
     a = p.assignment
     base = a.targets.pose(a.root_module)
     targets = {m: relative(base, a.targets.pose(m))[0] for m in a.floor.modules.ids}
     actions = [act for g in p.groups for act in g.actions]
     grid = Grid(0.1, (-60, -60), (60, 60))
-    groups = {act.module: i for i, g in enumerate(p.groups) for act in g.actions} if mode == "paper" else None
-    return p, targets, actions, grid, docking_order(targets, actions, a.root_module, grid, 0.08, 0.1, groups)
+    return p, targets, actions, grid, docking_order(targets, p.groups, a.root_module, grid, 0.08, 0.1)
 
 
 @settings(max_examples=20)
@@ -37,10 +36,7 @@ def test_every_approach_is_clear_of_the_modules_placed_before(n, seed):
         if parent[m] != root:
             assert position[parent[m]] < position[m]  # children dock after parents
             assert parent[m] in result.before[m]
-        lane = result.lanes[m]
-        paths = [lane.module_path(grid)]
-        if lane.helper_node is not None:
-            paths.append(lane.helper_path(grid, 0.08, 0.1))
+        paths = result.lanes[m].phases(grid, 0.08, 0.1)
         placed = [root] + list(result.order[:position[m]])
         pts = np.array([targets[k][:2] for k in placed])
         for path in paths:

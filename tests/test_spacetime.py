@@ -1,13 +1,13 @@
 """The routing grid's safety rule and the space-time A*."""
 
 import itertools
-import math
 
 import numpy as np
 import pytest
 
 from smores_cli.motion import min_distance
-from smores_cli.spacetime import Grid, Reservations, clearance_radius, point_path_distance, search
+from smores_cli.geometry import point_path_distance
+from smores_cli.spacetime import Grid, Reservations, clearance_radius, search
 
 MOVES = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
 
@@ -72,5 +72,10 @@ def test_idle_module_blocks_until_pushed():
     assert res.forever_free(node, 4) and not res.forever_free(node, 3)
 
 
-def test_clearance_radius():
-    assert clearance_radius(0.08, 0.10) == pytest.approx(math.hypot(0.08, 0.05))
+def test_a_smaller_clearance_radius_would_not_keep_edges_w_away():
+    # a centre w from an edge's midpoint lies exactly r from both end nodes: r cannot be any smaller
+    w, c = 0.08, 0.10
+    a, b = np.array([0.0, 0.0]), np.array([c, 0.0])
+    q = np.array([c / 2, w - 1e-6])
+    assert point_path_distance(q[None, :], np.array([a, b]))[0] < w
+    assert min(np.linalg.norm(q - a), np.linalg.norm(q - b)) == pytest.approx(clearance_radius(w, c), abs=1e-5)
