@@ -3,10 +3,9 @@
 Run by ``make bench``.  For random valid instances (``smores_cli.generation``,
 one helper per ten modules, at least two) it plans routes with both schedules and reports, per size: how
 many instances were routed, the median makespan ratio pipelined / paper over
-instances both schedules routed, the median makespan / lower bound, where the
-lower bound is the longest chain along the tree of (straight-line travel at
-``speed`` + approach + ``dock_time``), and the median planning time (s, wall,
-in-process).  Routing is experimental: failures are counted, not hidden.
+instances both schedules routed, the median makespan / lower bound (see
+:func:`lower_bound`), and the median planning time (s, wall, in-process).
+Failures are counted, not hidden.
 """
 
 from __future__ import annotations
@@ -25,22 +24,23 @@ from smores_cli.planning import plan, route_plan
 
 
 def lower_bound(p, kin: Kinematics) -> float:
-    """Longest dependency chain of (straight travel + approach + dock) seconds."""
+    """A makespan no schedule can beat, seconds: along every dependency chain, each module drives straight to
+    its target at ``speed`` (meanwhile its parent may still be docking), then approaches and docks after its
+    parent: ``done(m) = max(done(parent), travel(m)) + cell / approach_speed + dock_time``, where ``travel``
+    covers the straight-line distance less the one-cell approach.
+
+    Summing the travel along a chain instead (the paper schedule's view) is not
+    a bound for a pipelined schedule, whose modules travel at the same time:
+    routed 1000-module plans finish in about 0.85 of that sum.
+    """
     a = p.assignment
-    own = {}
-    for g in p.groups:
+    done = {a.root_module: 0.0}
+    for g in p.groups:  # Algorithm 2's groups come in depth order: parents first
         for act in g.actions:
             d = float(np.linalg.norm(a.floor.modules.pose(act.module)[:2] - a.targets.pose(act.module)[:2]))
-            own[act.module] = (act.to, d / kin.speed + kin.cell / kin.approach_speed + kin.dock_time)
-    done = {a.root_module: 0.0}
-
-    def finish(m):
-        if m not in done:
-            parent, t = own[m]
-            done[m] = finish(parent) + t
-        return done[m]
-
-    return max((finish(m) for m in own), default=0.0)
+            travel = max(0.0, d - kin.cell) / kin.speed  # to one cell short of the target
+            done[act.module] = max(done[act.to], travel) + kin.cell / kin.approach_speed + kin.dock_time
+    return max(done.values())
 
 
 def main(argv=None) -> int:

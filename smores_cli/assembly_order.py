@@ -34,7 +34,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import PlanningError
-from .geometry import point_path_distance
 from .model import id_key
 from .spacetime import clearance_radius, flood
 from .staging import Lane, lane_points
@@ -66,6 +65,170 @@ class DockingOrder:
     before: dict
 
 
+def _segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 2) to each segment ``starts[s] -> ends[s]`` (s, 2): an (s, n) array, metres.
+
+    The arithmetic of :func:`smores_cli.geometry.point_path_distance`, for many segments at once.
+    """
+    ab = ends - starts
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    rel = points[None, :, :] - starts[:, None, :]
+    safe = np.where(length2 > 0, length2, 1.0)
+    u = np.where(length2[:, None] > 0, np.clip(np.einsum("snk,sk->sn", rel, ab) / safe[:, None], 0.0, 1.0), 0.0)
+    diff = rel - u[:, :, None] * ab[:, None, :]
+    return np.sqrt(np.einsum("snk,snk->sn", diff, diff))
+
+
+class _Approach:
+    """What does not change about how one module can dock last (ranks index the sorted targets).
+
+    Attributes
+    ----------
+    lane : tuple
+        ``(module, to, target, normal, staging)``: the :class:`Lane` fields but the staging nodes.
+    watch : list
+        Grid nodes whose joining the outside may open a lane (the candidate staging nodes).
+    fixed : tuple
+        Per fixed path (S -> T, and the helper's T + w n -> H): ranks of the targets but the module's
+        within w of it, in id order.
+    legs, helper_legs : list
+        ``(G, ranks)`` per candidate staging node (``(G_h, ranks)`` per helper staging node, or
+        ``[(None, ())]`` unhelped): the targets but the module's within w of the leg G -> S (G_h -> H).
+    later, helper_later : list
+        Per G (per G_h): the targets but the module and its parent within w of the phases through it
+        (the phases through neither in ``later``), as sets of ranks.
+    cost, helper_cost : list
+        Per G (per G_h): the length of its leg, metres (0 unhelped).
+    fine : ndarray (G, G_h) of bool
+        Whether the two legs keep w from the other module (see :meth:`_Scene.approach`).
+    """
+
+    def __init__(self, lane, watch, fixed, legs, helper_legs, later, helper_later, cost, helper_cost, fine):
+        self.lane, self.watch, self.fixed = lane, watch, fixed
+        self.legs, self.helper_legs = legs, helper_legs
+        self.later, self.helper_later = later, helper_later
+        self.cost, self.helper_cost, self.fine = cost, helper_cost, fine
+
+    def best(self, open_legs: list, open_helper_legs: list):
+        """``(G, G_h, later)`` of the best pair of open legs, or ``None``.
+
+        Best: fewest other targets within w of its phases (they must dock
+        later), then the shortest legs, then the smallest node numbers.
+        """
+        best = None
+        for i in open_legs:
+            g = self.legs[i][0]
+            for j in open_helper_legs:
+                if not self.fine[i, j]:
+                    continue
+                gh = self.helper_legs[j][0]
+                later = self.later[i] | self.helper_later[j]
+                key = (len(later), round(self.cost[i] + self.helper_cost[j], 9), g, -1 if gh is None else gh)
+                if best is None or key < best[0]:
+                    best = (key, g, gh, later)
+        return None if best is None else (best[1], best[2], sorted(best[3]))
+
+
+class _Scene:
+    """The static geometry of :func:`docking_order`: targets, their k-d tree, the grid and the lanes.
+
+    Parameters
+    ----------
+    targets : dict
+        ``module -> ndarray (3,)``, metres and rad.
+    grid : Grid
+    width, cell : float
+        Module width w and grid cell c, metres.
+    """
+
+    def __init__(self, targets: dict, grid, width: float, cell: float):
+        self.targets, self.grid, self.width, self.cell = targets, grid, width, cell
+        self.ids = sorted(targets, key=id_key)
+        self.rank = {m: i for i, m in enumerate(self.ids)}
+        self.pts = np.array([targets[m][:2] for m in self.ids], dtype=float).reshape(-1, 2)
+        self.tree = cKDTree(self.pts)
+        self.node_reach = 2.05 * cell  # staging nodes lie closer than this to S (to H for a helper)
+        # every path of an action lies within w + 2c + node_reach of its target, what blocks it within w more
+        self.radius = 2 * width + 2 * cell + self.node_reach
+
+    def close(self, centre, starts: list, ends: list, skip: int) -> list:
+        """Per segment ``starts[i] -> ends[i]``: ranks of the targets (but ``skip``) closer than w, in id order."""
+        near = np.array(sorted(i for i in self.tree.query_ball_point(centre, self.radius + _EPS) if i != skip),
+                        dtype=int)
+        if not len(near):
+            return [[] for _ in starts]
+        d = _segment_distances(self.pts[near], np.array(starts, dtype=float), np.array(ends, dtype=float))
+        return [near[row].tolist() for row in d < self.width - _EPS]
+
+    def clear(self, points: list, starts: list, ends: list) -> np.ndarray:
+        """(segments, points) bool: whether each point keeps at least w from each segment."""
+        if not len(points) or not len(starts):
+            return np.zeros((len(starts), len(points)), dtype=bool)
+        d = _segment_distances(np.array(points, dtype=float), np.array(starts, dtype=float),
+                               np.array(ends, dtype=float))
+        return d >= self.width - _EPS
+
+    def approach(self, m, action) -> _Approach:
+        """The candidate lanes of ``m`` docking to ``action.to`` and what each passes near."""
+        grid, width, cell = self.grid, self.width, self.cell
+        t3 = self.targets[m]
+        t = t3[:2]
+        nrm, s, h = lane_points(t3, self.targets[action.to], cell, width)
+        g_cands = grid.near(s[0], s[1], self.node_reach)
+        h_cands = grid.near(h[0], h[1], self.node_reach) if action.helper is not None else []
+        gx = [grid.xy(g) for g in g_cands]
+        hx = [grid.xy(gh) for gh in h_cands]
+        home = t + width * nrm
+        # S -> T, the legs G -> S; helped, also T + w n -> H and back, the legs G_h -> H and back
+        starts, ends = [s] + gx, [t] + [s] * len(gx)
+        if action.helper is not None:
+            starts += [home, h] + hx + [h] * len(hx)
+            ends += [h, home] + [h] * len(hx) + hx
+        near = self.close(t, starts, ends, self.rank[m])
+        st, legs, rest = near[0], near[1:1 + len(gx)], near[1 + len(gx):]
+        skip = {self.rank[action.to]}
+        if action.helper is not None:
+            fixed, common = (st, rest[0]), set(st) | set(rest[0]) | set(rest[1])
+            helper_legs, h_later, h_cost, fine = self._helper_legs(h_cands, hx, rest[2:], s, t, h, gx, skip)
+        else:
+            fixed, common = (st,), set(st)
+            helper_legs, h_later, h_cost = [(None, ())], [set()], [0.0]
+            fine = np.ones((len(gx), 1), dtype=bool)
+        return _Approach(lane=(m, action.to, np.asarray(t3, dtype=float), nrm, s),
+                         watch=g_cands + h_cands, fixed=fixed, legs=list(zip(g_cands, map(tuple, legs))),
+                         helper_legs=helper_legs, later=[(common | set(x)) - skip for x in legs],
+                         helper_later=h_later, cost=[float(np.linalg.norm(x - s)) for x in gx],
+                         helper_cost=h_cost, fine=fine)
+
+    def _helper_legs(self, h_cands: list, hx: list, near: list, s, t, h, gx: list, skip: set) -> tuple:
+        """``(helper_legs, helper_later, helper_cost, fine)`` of :class:`_Approach` for a helped action.
+
+        ``hx``: where the candidate helper nodes ``h_cands`` are; ``near``: the targets near the legs
+        G_h -> H, then near the same legs back; ``gx``: where the module's candidate nodes are.
+        """
+        to_h, from_h = near[:len(hx)], near[len(hx):]
+        later = [(set(a) | set(b)) - skip for a, b in zip(to_h, from_h)]
+        cost = [float(np.linalg.norm(x - h)) for x in hx]
+        # the helper waits at G_h while the module drives its leg, and drives its own leg once the
+        # module is at S: neither leg may come within w of the other module
+        fine = self.clear(hx, gx, [s] * len(gx)) & self.clear([s, t], hx, [h] * len(hx)).all(axis=1)
+        return list(zip(h_cands, map(tuple, to_h))), later, cost, fine
+
+
+class _GroupFront:
+    """The last of Algorithm 2's groups that still has modules in place (removal takes groups last first)."""
+
+    def __init__(self, group_of: dict):
+        self.group_of = group_of
+        self.left = Counter(group_of.values())
+        self.top = max(self.left, default=-1)
+
+    def remove(self, m):
+        self.left[self.group_of[m]] -= 1
+        while self.top >= 0 and self.left[self.top] == 0:
+            self.top -= 1
+
+
 def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
                   keep_groups: bool = False) -> DockingOrder:
     """Assembly order, staging nodes and lane dependencies of a plan's actions.
@@ -89,19 +252,28 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
     ------
     PlanningError
         If no order exists; the message names modules that cannot be reached.
+
+    Notes
+    -----
+    A module's candidate lanes, and the targets each passes within w of, are
+    worked out once (:meth:`_Scene.approach`); a leaf that cannot dock last
+    yet is looked at again only when a removal lets one of its candidate
+    staging nodes join the outside or takes away a module near it, and one
+    the order rules hold back when nothing else can be removed.  So each
+    removal costs about as much as the modules near it.
     """
     r = clearance_radius(width, cell)
-    ids = sorted(targets, key=id_key)
-    rank = {m: i for i, m in enumerate(ids)}
-    pts = np.array([targets[m][:2] for m in ids], dtype=float)
-    tree = cKDTree(pts)
+    scene = _Scene(targets, grid, width, cell)
+    ids, rank = scene.ids, scene.rank
     act = {a.module: a for g in groups for a in g.actions}
     depth = {a.module: g.depth for g in groups for a in g.actions}
     group_of = {a.module: i for i, g in enumerate(groups) for a in g.actions}
     root_sides = {m for m, a in act.items() if a.to == root and a.to_face.is_side}
     root_ends = {m for m, a in act.items() if a.to == root and not a.to_face.is_side}
+    ends_left = len(root_ends)
+    front = _GroupFront(group_of)
 
-    remaining = {m: True for m in ids}
+    alive = [True] * len(ids)  # by rank: still in place
     count = defaultdict(int)
     holds = {}
     for m in ids:
@@ -115,87 +287,49 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
         return count[n] == 0
 
     flood(grid, sorted(border), unheld, outside)
-
-    def blockers(path: np.ndarray, exclude) -> list:
-        """Modules (all targets) closer than w to the polyline, but those in ``exclude``."""
-        found = set()
-        for a, b in zip(path[:-1], path[1:]):
-            near = [i for i in tree.query_ball_point((a + b) / 2, float(np.linalg.norm(b - a)) / 2 + width)
-                    if ids[i] not in exclude]
-            if near:
-                d = point_path_distance(pts[near], np.array([a, b]))
-                found.update(ids[i] for i, di in zip(near, d) if di < width - _EPS)
-        return sorted(found, key=id_key)
-
-    def remaining_blockers(path, exclude):
-        return [k for k in blockers(path, exclude) if remaining[k]]
-
-    def clear(p, path) -> bool:
-        return point_path_distance(np.array([p]), path)[0] >= width - _EPS
-
-    n_max = 2.05 * cell
+    approaches = {}
 
     def lane_for(m):
         """``(Lane, later, None)`` if m can dock last now, else ``(None, blockers, nodes to watch)``.
 
         ``later``: the other targets its paths pass within w of (they must dock after it).
         """
-        a = act[m]
-        t = targets[m]
-        nrm, s, h = lane_points(t, targets[a.to], cell, width)
-        helped = a.helper is not None
-        g_cands = grid.near(s[0], s[1], n_max)
-        h_cands = grid.near(h[0], h[1], n_max) if helped else [None]
-        watch = g_cands + [x for x in h_cands if x is not None]
-        fixed = [np.array([s, t[:2]])] + ([np.array([t[:2] + width * nrm, h])] if helped else [])
-        hit = [k for f in fixed for k in remaining_blockers(f, {m})]
+        ap = approaches.get(m)
+        if ap is None:
+            ap = approaches[m] = scene.approach(m, act[m])
+        hit = [ids[k] for ks in ap.fixed for k in ks if alive[k]]
         if hit:
-            return None, hit, watch
-        g_ok = [g for g in g_cands if g in outside and not remaining_blockers(np.array([grid.xy(g), s]), {m})]
-        h_ok = [gh for gh in h_cands
-                if gh is None or gh in outside and not remaining_blockers(np.array([grid.xy(gh), h]), {m})]
-        best = None
-        for g in g_ok:
-            for gh in h_ok:
-                cost = float(np.linalg.norm(grid.xy(g) - s))
-                if gh is not None:
-                    hleg = np.array([grid.xy(gh), h])
-                    # the helper waits at G_h while the module drives its leg, and drives its own leg once
-                    # the module is at S: neither leg may come within w of the other module
-                    if not (clear(hleg[0], np.array([grid.xy(g), s])) and clear(s, hleg) and clear(t[:2], hleg)):
-                        continue
-                    cost += float(np.linalg.norm(hleg[0] - h))
-                lane = Lane(m, a.to, np.asarray(t, dtype=float), nrm, s, g, gh)
-                later = sorted({k for p in lane.phases(grid, width, cell) for k in blockers(p, {m, a.to})},
-                               key=id_key)
-                key = (len(later), round(cost, 9), g, -1 if gh is None else gh)
-                if best is None or key < best[0]:
-                    best = (key, lane, later)
+            return None, hit, ap.watch
+        legs = [i for i, (g, ks) in enumerate(ap.legs) if g in outside and not any(alive[k] for k in ks)]
+        helper_legs = [j for j, (gh, ks) in enumerate(ap.helper_legs)
+                       if gh is None or gh in outside and not any(alive[k] for k in ks)]
+        best = ap.best(legs, helper_legs) if legs and helper_legs else None
         if best is None:
-            return None, [], watch
-        return best[1], best[2], None
+            return None, [], ap.watch
+        g, gh, later = best
+        return Lane(*ap.lane, g, gh), [ids[k] for k in later], None
 
     def allowed(m) -> bool:
-        if m in root_sides and any(remaining[e] for e in root_ends):
+        if m in root_sides and ends_left:
             return False
-        if keep_groups:
-            return group_of[m] == max(group_of[k] for k in ids if remaining[k] and k != root)
-        return True
+        return not keep_groups or group_of[m] == front.top
 
     heap = []
     found = {}
     pending = set()
+    deferred = set()  # pending because allowed() said no (a rule, not geometry)
     interest = defaultdict(set)
     why = {}
 
     def check(m):
         """Push m on the heap if it can dock last now, else remember it and the nodes that may free it."""
+        pending.add(m)
         if not allowed(m):
-            pending.add(m)
+            deferred.add(m)
             return
+        deferred.discard(m)
         lane, detail, watch = lane_for(m)
         if lane is None:
-            pending.add(m)
             why[m] = detail
             for n in watch:
                 interest[n].add(m)
@@ -210,20 +344,20 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
         if left[m] == 0:
             check(m)
     removed = []
+    # a removed module frees the lanes it blocked: those of the modules within this of it
+    reach = max(0.6 + 2 * cell, scene.radius + _EPS)
     while len(removed) < len(act):
         if not heap:
-            for m in sorted(pending, key=id_key):
+            # geometry changes re-check whom they concern; only the rules' verdicts may have changed
+            for m in sorted(deferred, key=id_key):
                 check(m)
             if not heap:
-                stuck = sorted(pending, key=id_key)[:5]
-                walls = sorted({k for m in stuck for k in why.get(m, [])}, key=id_key)[:5]
-                detail = (f"; their lanes are blocked by modules {', '.join(map(repr, walls))} that must dock first"
-                          if walls else "; their staging cells are walled in by the structure")
-                raise PlanningError(f"no docking order exists: modules {', '.join(map(repr, stuck))} cannot be "
-                                    f"approached{detail}", field="groups")
+                raise _no_order(pending, why)
         _, _, _, m = heapq.heappop(heap)
         removed.append(m)
-        remaining[m] = False
+        alive[rank[m]] = False
+        front.remove(m)
+        ends_left -= m in root_ends
         freed = []
         for n in holds[m]:
             count[n] -= 1
@@ -238,12 +372,26 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
             left[p] -= 1
             if left[p] == 0:
                 recheck.add(p)
-        near = tree.query_ball_point(pts[rank[m]], 0.6 + 2 * cell)
+        near = scene.tree.query_ball_point(scene.pts[rank[m]], reach)
         recheck |= {ids[i] for i in near if ids[i] in pending}
         for k in sorted(recheck, key=id_key):
-            if remaining[k] and k not in found:
+            if alive[rank[k]] and k not in found:
                 check(k)
-    order = tuple(reversed(removed))
+    return _result(tuple(reversed(removed)), act, root, root_sides, root_ends, found)
+
+
+def _no_order(pending: set, why: dict) -> PlanningError:
+    """The error naming (up to five) modules that cannot dock last, and what walls them in."""
+    stuck = sorted(pending, key=id_key)[:5]
+    walls = sorted({k for m in stuck for k in why.get(m, [])}, key=id_key)[:5]
+    detail = (f"; their lanes are blocked by modules {', '.join(map(repr, walls))} that must dock first"
+              if walls else "; their staging cells are walled in by the structure")
+    return PlanningError(f"no docking order exists: modules {', '.join(map(repr, stuck))} cannot be "
+                         f"approached{detail}", field="groups")
+
+
+def _result(order: tuple, act: dict, root, root_sides: set, root_ends: set, found: dict) -> DockingOrder:
+    """The :class:`DockingOrder` of an assembly order, with each module's docking prerequisites."""
     before = defaultdict(list)
     for m in order:
         a = act[m]

@@ -41,15 +41,16 @@ from scipy.spatial import cKDTree
 
 from .assembly_order import docking_order
 from .errors import InputError, PlanningError
-from .geometry import compose, nearest_heading, relative, segment_gap
+from .geometry import compose, nearest_heading, relative, segment_gaps
 from .joining import axis_heading, axis_of, join_grid
 from .model import SCHEDULES, Choreography, Kinematics, Plan, ScheduledAction, id_key
-from .spacetime import Grid, Reservations, breadth_first, clearance_radius, flood, search
+from .spacetime import Grid, Reservations, breadth_first, clearance_radius, distance_field, flood, search
 from .staging import helper_points
 
 __all__ = ["choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
+_WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
 
 
 class _Entity:
@@ -60,9 +61,9 @@ class _Entity:
 
 
 class _Planner:
-    def __init__(self, plan: Plan, kin: Kinematics, mode: str):
+    def __init__(self, plan: Plan, kin: Kinematics, mode: str, progress=None):
         a = plan.assignment
-        self.plan, self.kin, self.mode = plan, kin, mode
+        self.plan, self.kin, self.mode, self.progress = plan, kin, mode, progress
         self.width = w = a.unfolding.topology.module_width
         self.tau = kin.cell / kin.speed
         self.turn_steps = max(1, math.ceil((math.pi / 2) / kin.turn_rate / self.tau - 1e-9))
@@ -147,27 +148,40 @@ class _Planner:
         return first
 
     def evacuate(self, e, avoid: set) -> bool:
-        """Send idle ``e`` to the nearest parking node out of the build zone it can reach; False if none."""
+        """Send idle ``e`` to the nearest parking node out of the build zone it can reach; False if none.
+
+        The six nearest parking nodes are tried one by one (A*); failing that,
+        one search heads for any of the 64 nearest, guided by the distance
+        around the structure already in place.
+        """
         res, grid = self.res, self.grid
         ent = self.ent[e]
         cands = []
         for v, _ in breadth_first(grid, ent.node, lambda v: v not in res.structure):
             d = res.idle.get(v)
-            if v != ent.node and v not in self.zone and v not in avoid and (d is None or d[0] == e):
+            if v != ent.node and v not in self.zone and v not in avoid and (d is None or d[0] == e) \
+                    and res.forever_free(v, ent.since, (e,)):  # nobody passes there later either
                 cands.append(v)
-                if len(cands) == 6:
+                if len(cands) == 64:
                     break
-        for p in cands:
-            path = search(res, grid, e, ent.node, ent.axis, ent.since, p,
-                          lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
-            if path is None:
-                continue
-            self.hold_path(e, path, path[-1][0])
-            self.follow(e, path)
-            ent.since = path[-1][0]
-            res.set_idle(e, ent.node, ent.since)
-            return True
-        return False
+        paths = (search(res, grid, e, ent.node, ent.axis, ent.since, p,
+                        lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
+                 for p in cands[:6])
+        path = next((p for p in paths if p is not None), None)
+        if path is None and cands:
+            since, built = ent.since, res.structure
+            field = distance_field(grid, cands, lambda v: built.get(v, since + 1) > since)
+            if field[ent.node] >= 0:
+                path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
+                              lambda k, p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=30000,
+                              field=field)
+        if path is None:
+            return False
+        self.hold_path(e, path, path[-1][0])
+        self.follow(e, path)
+        ent.since = path[-1][0]
+        res.set_idle(e, ent.node, ent.since)
+        return True
 
     def push_along(self, e, goal, owners) -> list:
         """Idle entities on a shortest static path from ``e`` to ``goal``: move them away (Push)."""
@@ -234,13 +248,18 @@ class _Planner:
         owners = (m,) if helper is None else (m, helper)
         phases = [sorted(n) for n in self.phase_nodes[m]]
         struct = sorted(self.structure[m])
+        lane = self.order.lanes[m]
+        arrive = [lane.node] if helper is None else [lane.node, lane.helper_node]  # entered just before k
+        leave = self.turn_steps + 2  # the helper parks at its node after the action: time to turn and go
         k = k_from
         for _ in range(5000):
-            steps, k_struct, _ = self.timeline(m, helper, k, t_ready)
+            steps, k_struct, k_end = self.timeline(m, helper, k, t_ready)
             bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps) for node in nodes
                         for kk in [res.clash(node, k0, k1, owners)] if kk is not None), None)
             if bad is None:
-                if all(res.forever_free(n, k_struct, owners) for n in struct):
+                if all(res.open(g, k - 1, k, owners) for g in arrive) \
+                        and (helper is None or res.open(lane.helper_node, k_end, k_end + leave, owners)) \
+                        and all(res.forever_free(n, k_struct, owners) for n in struct):
                     return k
                 k += 1
             else:
@@ -249,6 +268,10 @@ class _Planner:
 
     def route_to(self, e, goal, k_w, m):
         """A* for ``e`` to ``goal`` (for action ``m``), leaving just in time to be there by step ``k_w``.
+
+        Tries first to keep off where later modules dock, then any way; if
+        both fail, a search guided by the distance around the structure in
+        place (kept for the action's further attempts).
 
         Returns the grid path (states of :func:`search`) arriving earliest, or
         ``None`` if somebody stands at the goal or no path is found.
@@ -262,20 +285,43 @@ class _Planner:
 
         def accept(k):
             return k >= k_w or res.open(goal, k, k_w, (e,))
-        best = None
-        allow = self.footprint[m]
-        for avoid, cap in ((self.future, 800), (None, 6000)):  # keep off where later modules dock, if possible
-            for k_dep in dict.fromkeys((max(ent.since, k_w - est), max(ent.since, k_w - 2 * est), ent.since)):
+
+        def attempt(avoid, cap, tries, field, weight=1.0):
+            best = None
+            k_dep = max(ent.since, k_w - (est if field is None else field[ent.node] + est - di - dj))
+            for _ in range(tries):  # just in time; earlier by the delay met, if late
+                k_open = res.opens(goal, k_dep, k_w, (e,))  # entering the goal holds it the step before
                 path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
-                              max_expansions=cap, avoid=avoid, allow=allow)
+                              max_expansions=cap, avoid=avoid, allow=self.footprint[m],
+                              earliest=k_open + 1 if k_open > k_dep else 0, field=field, weight=weight)
+                if path is not None and (best is None or path[-1][0] < best[-1][0]):
+                    best = path
+                if best is not None and best[-1][0] <= k_w:
+                    break
+                earlier = max(ent.since, k_dep - (est if path is None else path[-1][0] - k_w + 2))
+                if earlier == k_dep:
+                    break
+                k_dep = earlier
+            return best
+
+        field = self.fields.get(goal)
+        best = None
+        if field is None:
+            for avoid, cap, tries in ((self.future, 800, 1), (None, 6000, 3)):
+                path = attempt(avoid, cap, tries, None)
                 if path is not None and (best is None or path[-1][0] < best[-1][0]):
                     best = path
                 if best is not None and best[-1][0] <= k_w:
                     return best
-        return best
+            if best is not None:
+                return best
+            since, built = ent.since, res.structure
+            field = self.fields[goal] = distance_field(self.grid, goal, lambda v: built.get(v, since + 1) > since)
+        return attempt(None, 30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
 
     def dock(self, m):
         res, grid = self.res, self.grid
+        self.fields = {}  # goal node -> distance field, for this action's attempts
         act, lane = self.actions[m], self.order.lanes[m]
         t_ready = max((self.docked[d] for d in self.order.before[m]), default=0.0)
         k_barrier = 0
@@ -298,7 +344,7 @@ class _Planner:
         k_min = max([self.ent[e].since for e in movers] + [k_barrier])
         pre = self.timeline(m, helper, 0, 0.0)[1]
         k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
-        pushed, flip, tried_flip = 0, False, False
+        pushed, flip, tried_flip, swapped = 0, False, False, False
         # a helper standing where the module docks must get out of the way first
         stuck_helper = helper is not None and self.ent[helper].node in self.footprint[m]
         for attempt in range(12):
@@ -307,6 +353,8 @@ class _Planner:
             legs = list(zip(movers, (lane.node, lane.helper_node)))
             if flip or stuck_helper:
                 legs.reverse()
+            if len(legs) == 2 and self.res.idle_at.get(legs[1][0]) == legs[0][1]:
+                legs.reverse()  # whoever stands at the other's goal leaves first
             for e, goal in legs:
                 self.ent_since_floor(e, k_barrier)
                 path = self.route_to(e, goal, k_w, m)
@@ -335,6 +383,11 @@ class _Planner:
                 flip = not flip  # whoever came late routes first next time
                 continue
             _, e, goal = problem
+            d = self.res.idle.get(goal)
+            if d is not None and d[0] in owners and d[0] != e and not swapped:
+                swapped = True  # the partner stands at e's goal and e at the partner's: one steps aside
+                if self.evacuate(d[0], self.footprint[m] | {goal}):
+                    continue
             if helper is not None and not tried_flip:  # the partner may be standing in the way: it goes first
                 tried_flip, flip = True, not flip
                 continue
@@ -459,7 +512,7 @@ class _Planner:
             ent.track.wait_until(k_end * tau)
             ent.since = k_end
             res.set_idle(helper, ent.node, k_end)
-            if not res.forever_free(ent.node, k_end, (helper,)) and not self.evacuate(helper, set()):
+            if not res.forever_free(ent.node, k_end, (helper,), offgrid=True) and not self.evacuate(helper, set()):
                 raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
                                     field="helpers")
         self.docked[m] = docked
@@ -469,7 +522,11 @@ class _Planner:
     def run(self) -> Choreography:
         self.prepare()
         self.docked = {self.root: 0.0}
-        timing = {m: self.dock(m) for m in self.order.order}
+        timing = {}
+        for i, m in enumerate(self.order.order):
+            timing[m] = self.dock(m)
+            if self.progress is not None:
+                self.progress(i + 1, len(self.order.order))
         a = self.plan.assignment
         routes = {e: self.world_route(e, np.zeros((1, 4)) if e == self.root else self.ent[e].track.array())
                   for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
@@ -510,17 +567,19 @@ def _conflicts(phases: dict, width: float) -> list:
                 owner.append((m, i))
     if not segs:
         return []
-    mids = np.array([(a + b) / 2 for a, b in segs])
-    half = max(float(np.linalg.norm(b - a)) / 2 for a, b in segs)
-    tree = cKDTree(mids)
-    pairs = set()
-    for i, j in sorted(tree.query_pairs(2 * half + width)):
+    a, b = (np.array([s[k] for s in segs], dtype=float) for k in (0, 1))
+    half = float(np.linalg.norm(b - a, axis=1).max()) / 2
+    pairs = cKDTree((a + b) / 2).query_pairs(2 * half + width, output_type="ndarray")
+    index = {}
+    who = np.array([index.setdefault(o[0], len(index)) for o in owner])
+    pairs = pairs[who[pairs[:, 0]] != who[pairs[:, 1]]]
+    i, j = pairs[:, 0], pairs[:, 1]
+    close = pairs[segment_gaps(a[i], b[i], a[j], b[j]) < width - 1e-9]
+    found = set()
+    for i, j in close:
         u, v = owner[i], owner[j]
-        if u[0] == v[0] or (u, v) in pairs or (v, u) in pairs:
-            continue
-        if segment_gap(*segs[i], *segs[j]) < width - 1e-9:
-            pairs.add((u, v) if (id_key(u[0]), u[1]) <= (id_key(v[0]), v[1]) else (v, u))
-    return sorted(pairs, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
+        found.add((u, v) if (id_key(u[0]), u[1]) <= (id_key(v[0]), v[1]) else (v, u))
+    return sorted(found, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
 
 
 def _enclosed(grid, targets: dict, r: float) -> set:
@@ -534,7 +593,8 @@ def _enclosed(grid, targets: dict, r: float) -> set:
     return {n for n in inside if n is not None and n not in outside and n not in held}
 
 
-def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined") -> Plan:
+def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined",
+                progress=None) -> Plan:
     """Plan every module's route and the docking schedule (Sec. 5.2-5.3).
 
     Parameters
@@ -544,6 +604,8 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     kinematics : Kinematics
         Speed and turn-rate limits (m/s, rad/s), approach speed, dock time, grid cell.
     mode : {"pipelined", "paper"}
+    progress : callable, optional
+        ``progress(done, total)`` after each routed action.
 
     Returns
     -------
@@ -563,7 +625,7 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     if kinematics.cell < width:
         raise InputError(f"grid cell {kinematics.cell} m is smaller than the module width {width} m", field="cell",
                          expected=f"a cell of at least {width} m")
-    chor = _Planner(plan, kinematics, mode).run()
+    chor = _Planner(plan, kinematics, mode, progress).run()
     helper_of = {s.module: s.helper for s in chor.schedule}
     groups = tuple(replace(g, actions=tuple(replace(act, helper=helper_of[act.module]) for act in g.actions))
                    for g in plan.groups)

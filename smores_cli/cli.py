@@ -72,10 +72,14 @@ _SCHEDULE = click.option(
     "--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
     help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as the parent is "
          "in place.")
-_ROUTES_FLAG = click.option(
-    "--routes/--no-routes", default=False, show_default=True,
-    help="Also plan collision-free routes and the timed docking schedule (experimental: the default turns to "
-         "--routes once routing is complete).")
+
+
+def _routes_flag(default: bool):
+    return click.option("--routes/--no-routes", default=default, show_default=True,
+                        help="Also plan collision-free routes and the timed docking schedule (--no-routes: "
+                             "Algorithm 2's groups only).")
+
+
 _LIMITS = [
     click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.speed, show_default=True,
                  help="Maximum linear speed, m/s."),
@@ -90,19 +94,43 @@ _LIMITS = [
 ]
 
 
-def routing_options(fn=None, *, flag=True):
-    """Add --schedule, the kinematic limits (Sec. 5.3.1) and, with ``flag``, --routes/--no-routes;
-    the command receives them as one ``routing`` dict."""
+class _Progress:
+    """``progress(done, total)`` for the router: a bar on stderr while routing, when stderr is a terminal."""
+
+    def __init__(self, label: str):
+        self.label, self.bar = label, None
+
+    def __call__(self, done: int, total: int):
+        if self.bar is None:
+            if not sys.stderr.isatty():
+                return
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.bar.pos)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+def routing_options(fn=None, *, flag=True, default=True):
+    """Add --schedule, the kinematic limits (Sec. 5.3.1) and, with ``flag``, --routes/--no-routes (on by
+    ``default``); the command receives them as one ``routing`` dict, with a ``progress`` bar for the router."""
     if fn is None:
-        return functools.partial(routing_options, flag=flag)
+        return functools.partial(routing_options, flag=flag, default=default)
 
     @functools.wraps(fn)
     def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, routes=True, **kwargs):
         kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
                          cell=cell)
-        return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin}, **kwargs)
+        with _Progress("routing") as progress:
+            return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin,
+                                      "progress": progress}, **kwargs)
 
-    for opt in reversed([_SCHEDULE] + ([_ROUTES_FLAG] if flag else []) + _LIMITS):
+    for opt in reversed([_SCHEDULE] + ([_routes_flag(default)] if flag else []) + _LIMITS):
         wrapper = opt(wrapper)
     return wrapper
 
@@ -175,15 +203,16 @@ def assign(unfolded, poses, output):
 
 @main.command()
 @click.argument("assigned", type=input_path)
-@routing_options
+@routing_options(default=False)
 @output_option
 def sequence(assigned, routing, output):
-    """Sequence docking actions in parallel groups (Algorithm 2) and route them: smores.plan/1."""
+    """Sequence docking actions in parallel groups (Algorithm 2), optionally route them: smores.plan/1."""
     doc, src = load_json(assigned, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
     assignment = _core(docs.read_assignment, doc, sources={"topology": src})
     result = _core(sequence_plan, assignment, sources={"topology": src, "poses": src})
     if routing["routes"]:
-        result = _core(route_plan, result, routing["schedule"], routing["kinematics"], sources={"topology": src})
+        result = _core(route_plan, result, routing["schedule"], routing["kinematics"], routing["progress"],
+                       sources={"topology": src})
     _emit(docs.plan_document(result), output)
 
 
@@ -199,7 +228,8 @@ def route(document, routing, output):
     else:
         sequenced = _core(sequence_plan, _core(docs.read_assignment, doc, sources={"topology": src}),
                           sources={"topology": src, "poses": src})
-    sequenced = _core(route_plan, sequenced, routing["schedule"], routing["kinematics"], sources={"topology": src})
+    sequenced = _core(route_plan, sequenced, routing["schedule"], routing["kinematics"], routing["progress"],
+                      sources={"topology": src})
     _emit(docs.plan_document(sequenced), output)
 
 

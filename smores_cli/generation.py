@@ -2,7 +2,11 @@
 
 Topologies are grown on the unfolding lattice (Sec. 5.1), so Definition 1
 holds by construction: each new module attaches to a free face of a placed
-module whose neighbouring cell is empty, with a random mating face.
+module whose neighbouring cell is empty, with a random mating face.  With open
+lanes (the default) a growth step is also refused if it would block an
+approach lane, wall free cells in, or bring two parts of the structure that
+meet only far away closer than a channel the routing grid can pass, so that
+an assembly order with clear approaches exists (:mod:`smores_cli.assembly_order`).
 """
 
 from __future__ import annotations
@@ -14,9 +18,84 @@ import numpy as np
 from .geometry import QUARTER_DIR, Face, child_offset
 from .model import Connection, Floor, Poses, Topology
 
-__all__ = ["random_topology", "random_floor"]
+__all__ = ["random_topology", "random_floor", "closes_pocket", "narrows_gap", "gap_cells"]
 
 _FACES = (Face.TOP, Face.BOTTOM, Face.LEFT, Face.RIGHT)
+# the eight lattice cells round a cell, anticlockwise from +i: side neighbours at even positions
+_RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+
+
+def closes_pocket(cells, cell: tuple) -> bool:
+    """Whether a module on lattice ``cell`` would wall free cells in.
+
+    Parameters
+    ----------
+    cells : set or dict
+        Occupied lattice cells ``(i, j)``: connected, and without a pocket
+        (every free cell is joined to the far outside by free cells sharing
+        sides).
+    cell : tuple
+        A free cell next to one of them.
+
+    Notes
+    -----
+    Two free side neighbours of ``cell`` are joined round it when the corner
+    cell between them is free too.  If its free side neighbours fall into two
+    or more such groups, a path of modules from a wall between two groups to
+    the other wall closes a loop through ``cell`` with one group inside;
+    otherwise the free cells stay joined round it.  O(1).
+    """
+    i, j = cell
+    free = [(i + di, j + dj) not in cells for di, dj in _RING]
+    joined = sum(free[k] and free[k + 1] and free[(k + 2) % 8] for k in (0, 2, 4, 6))
+    return joined < 4 and sum(free[0::2]) - joined > 1
+
+
+def narrows_gap(cells, cell: tuple, gap: int) -> bool:
+    """Whether a module on lattice ``cell`` would come within ``gap`` cells of a part it does not join there.
+
+    Parameters
+    ----------
+    cells : set or dict
+        Occupied lattice cells ``(i, j)``.
+    cell : tuple
+        A free cell next to one of them.
+    gap : int
+        Free cells two parts of the structure must keep between them (see :func:`gap_cells`).
+
+    Notes
+    -----
+    Every module within Chebyshev distance ``gap`` of ``cell`` must be joined
+    to ``cell``'s side neighbours by modules (touching at sides or corners)
+    in that window.  One that is not is a part of the structure that meets
+    this one only far away: the two would leave a channel fewer than ``gap``
+    cells wide between them.  O(gap^2).
+    """
+    i, j = cell
+    box = {(a, b) for a in range(i - gap, i + gap + 1) for b in range(j - gap, j + gap + 1) if (a, b) in cells}
+    seen = {(i + di, j + dj) for di, dj in _RING[0::2]} & box
+    todo = list(seen)
+    while todo:
+        a, b = todo.pop()
+        for di, dj in _RING:
+            q = (a + di, b + dj)
+            if q in box and q not in seen:
+                seen.add(q)
+                todo.append(q)
+    return len(seen) < len(box)
+
+
+def gap_cells(module_width: float, cell: float) -> int:
+    """Free lattice cells a channel needs for a line of free routing-grid nodes along it, whatever its offset.
+
+    A docked module holds the grid nodes closer than r = sqrt(w^2 + (c/2)^2)
+    to its centre (:func:`smores_cli.spacetime.clearance_radius`); between
+    walls ``(k + 1) w`` apart the free band is ``(k + 1) w - 2 r`` wide and
+    holds a line of nodes wherever the grid lies if that exceeds c.  3 for
+    w = 8 cm, c = 10 cm.
+    """
+    r = math.hypot(module_width, cell / 2)
+    return math.floor((2 * r + cell) / module_width)
 
 
 def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: bool = True,
@@ -44,7 +123,12 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
         Algorithm 1 makes the root, a lane then holds only the docking
         module's descendants, which dock after it; so a straight approach
         exists for every action.  Without it, two modules may face each other
-        unconnected and block each other's only approach.
+        unconnected and block each other's only approach.  Also refuse a
+        module that would wall free cells in (:func:`closes_pocket`) or come
+        closer than :func:`gap_cells` cells to a part of the structure it
+        meets only far away (:func:`narrows_gap`): the staging nodes of the
+        modules docking inside such a pocket or channel could not be reached
+        on the routing grid.
     cell : float
         Routing-grid cell c, metres (sets the lane lengths).
     """
@@ -62,6 +146,7 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
         return int(math.ceil((reach + module_width) / module_width - 1e-9)) - 1
 
     short, long_ = lane_cells(cell), lane_cells(module_width + 2 * cell)
+    gap = gap_cells(module_width, cell)
 
     def within(q, a):  # q lies in a's growth subtree
         while q is not None:
@@ -90,6 +175,8 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
                    for s in range(1, (long_ if child_face.is_side else short) + 1)]
             back = [(pi - s * ni, pj - s * nj) for s in range(1, (long_ if face.is_side else short) + 1)]
             if any(c in cells for c in out) or any(within(parent, a) != inside for inside, a in rules.get(cell_ij, ())):
+                continue
+            if closes_pocket(cells, cell_ij) or narrows_gap(cells, cell_ij, gap):
                 continue
         child = len(state)
         cells[cell_ij] = child

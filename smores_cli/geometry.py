@@ -50,7 +50,7 @@ __all__ = [
     "relative",
     "nearest_heading",
     "point_path_distance",
-    "segment_gap",
+    "segment_gaps",
 ]
 
 
@@ -192,12 +192,19 @@ def point_path_distance(pts: np.ndarray, path: np.ndarray) -> np.ndarray:
     return best
 
 
-def segment_gap(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
-    """Least distance between segments ``ab`` and ``pq`` (metres); 0 if they cross."""
-    def orient(u, v, x):
-        return (v[0] - u[0]) * (x[1] - u[1]) - (v[1] - u[1]) * (x[0] - u[0])
+def segment_gaps(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Least distance between segments ``a[i] b[i]`` and ``p[i] q[i]`` (arrays (n, 2), metres); 0 where they cross."""
+    a, b, p, q = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (a, b, p, q))
 
-    if orient(a, b, p) * orient(a, b, q) < 0 and orient(p, q, a) * orient(p, q, b) < 0:
-        return 0.0
-    return float(min(point_path_distance(np.array([p, q]), np.array([a, b])).min(),
-                     point_path_distance(np.array([a, b]), np.array([p, q])).min()))
+    def orient(u, v, x):
+        return (v[:, 0] - u[:, 0]) * (x[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (x[:, 0] - u[:, 0])
+
+    def to_segment(x, u, v):
+        uv = v - u
+        ll = np.einsum("ij,ij->i", uv, uv)
+        s = np.where(ll > 0, np.einsum("ij,ij->i", x - u, uv) / np.where(ll > 0, ll, 1.0), 0.0)
+        return np.linalg.norm(x - (u + np.clip(s, 0.0, 1.0)[:, None] * uv), axis=1)
+
+    cross = (orient(a, b, p) * orient(a, b, q) < 0) & (orient(p, q, a) * orient(p, q, b) < 0)
+    d = np.minimum.reduce([to_segment(p, a, b), to_segment(q, a, b), to_segment(a, p, q), to_segment(b, p, q)])
+    return np.where(cross, 0.0, d)

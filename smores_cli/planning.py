@@ -29,8 +29,11 @@ def sequence_plan(assignment) -> Plan:
     return Plan(assignment=assignment, groups=sequence(assignment))
 
 
-def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinematics = Kinematics()) -> Plan:
+def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinematics = Kinematics(),
+               progress=None) -> Plan:
     """Routes and docking schedule for a sequenced plan (Sec. 5.2-5.3), verified.
+
+    ``progress(done, total)``, if given, is called after each routed action.
 
     Raises
     ------
@@ -40,7 +43,7 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
     from .checking import first_violation  # routing imports are kept off the plain planning path
     from .choreography import choreograph
 
-    routed = choreograph(sequenced, kinematics, schedule)
+    routed = choreograph(sequenced, kinematics, schedule, progress)
     violation = first_violation(routed)
     if violation is not None:
         raise PlanningError(f"the planned routes fail the safety check ({violation.kind}): {violation.message}")
@@ -48,7 +51,7 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
 
 
 def plan(topology: Topology, floor: Floor, spanning_tree: bool = False, routes: bool = False,
-         schedule: str = "pipelined", kinematics: Kinematics = Kinematics()) -> Plan:
+         schedule: str = "pipelined", kinematics: Kinematics = Kinematics(), progress=None) -> Plan:
     """Validate, find the root, unfold, assign, sequence and route (Sec. 4-5).
 
     Parameters
@@ -64,10 +67,12 @@ def plan(topology: Topology, floor: Floor, spanning_tree: bool = False, routes: 
     schedule : {"pipelined", "paper"}
     kinematics : Kinematics
         Module speed limits and grid cell.
+    progress : callable, optional
+        ``progress(done, total)`` while routing.
 
     Returns
     -------
     Plan
     """
     sequenced = sequence_plan(assign_checked(validate(topology, spanning_tree), floor))
-    return route_plan(sequenced, schedule, kinematics) if routes else sequenced
+    return route_plan(sequenced, schedule, kinematics, progress) if routes else sequenced

@@ -43,7 +43,7 @@ import numpy as np
 
 from .geometry import point_path_distance
 
-__all__ = ["Grid", "Reservations", "search", "clearance_radius", "flood", "breadth_first"]
+__all__ = ["Grid", "Reservations", "search", "clearance_radius", "flood", "breadth_first", "distance_field"]
 
 
 def clearance_radius(width: float, cell: float) -> float:
@@ -168,6 +168,30 @@ def breadth_first(grid: Grid, start: int, passable):
                 queue.append(v)
 
 
+def distance_field(grid: Grid, goals, passable) -> list:
+    """Steps from every node to the nearest of ``goals`` (a node or nodes) over ``passable`` nodes, breadth
+    first; -1 where none can be reached.
+
+    With ``passable`` excluding only what stays blocked for the rest of a
+    search (structure already in place), the field is an admissible heuristic
+    for :func:`search` and its unreachable nodes can be pruned.
+    """
+    seeds = [goals] if isinstance(goals, int) else sorted(goals)
+    dist = [-1] * grid.size
+    for g in seeds:
+        dist[g] = 0
+    queue = deque(seeds)
+    nbrs = grid.neighbours
+    while queue:
+        u = queue.popleft()
+        du = dist[u] + 1
+        for v in nbrs(u):
+            if dist[v] < 0 and passable(v):
+                dist[v] = du
+                queue.append(v)
+    return dist
+
+
 class Reservations:
     """Who holds which node when (steps of ``tau``); see the module docstring.
 
@@ -186,6 +210,7 @@ class Reservations:
         self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
+        self.last_off: dict = {}   # node -> last off-grid step
         self.idle: dict = {}       # node -> (owner, since)
         self.idle_at: dict = {}    # owner -> node
         self.structure: dict = {}  # node -> first step it is held for ever
@@ -222,6 +247,16 @@ class Reservations:
         d = self.idle.get(node)
         return d is None or d[0] in owners or d[1] >= k1
 
+    def opens(self, node: int, k0: int, k1: int, owners) -> int:
+        """Earliest step ``k`` in ``[k0, k1]`` from which ``node`` is :meth:`open` till ``k1``."""
+        size = self.size
+        for k in range(k1 - 1, k0 - 1, -1):
+            for table in (self.busy, self.offgrid):
+                v = table.get(k * size + node)
+                if v is not None and not any(o in v for o in owners):
+                    return k + 1
+        return k0
+
     def clash(self, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which a manoeuvre of ``owners`` may not hold ``node``.
 
@@ -238,8 +273,9 @@ class Reservations:
             key = k * size + node
             v = table.get(key)
             table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
-        if not offgrid and k1 > k0 and self.last.get(node, -1) < k1 - 1:
-            self.last[node] = k1 - 1
+        last = self.last_off if offgrid else self.last
+        if k1 > k0 and last.get(node, -1) < k1 - 1:
+            last[node] = k1 - 1
 
     def release(self, node: int, k0: int, k1: int, owner):
         """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
@@ -254,9 +290,12 @@ class Reservations:
                 else:
                     del self.busy[key]
 
-    def forever_free(self, node: int, k: int, owners=()) -> bool:
-        """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle)."""
+    def forever_free(self, node: int, k: int, owners=(), offgrid: bool = False) -> bool:
+        """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle; with
+        ``offgrid``, no manoeuvre of others either)."""
         if self._taken(self.busy, node, k, self.last.get(node, -1) + 1, owners) is not None:
+            return False
+        if offgrid and self._taken(self.offgrid, node, k, self.last_off.get(node, -1) + 1, owners) is not None:
             return False
         d = self.idle.get(node)
         return d is None or d[0] in owners
@@ -282,19 +321,34 @@ class Reservations:
 
 def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, goal: int, accept,
            turn_steps: int, max_expansions: int = 20000, horizon: int | None = None, avoid=None,
-           allow=frozenset()):
+           allow=frozenset(), earliest: int = 0, field=None, weight: float = 1.0):
     """Earliest timed grid path from ``(node, axis)`` at step ``k0`` to ``goal`` (A*, Silver 2005).
 
     Parameters
     ----------
+    goal : int or set of int
+        The node to reach, or nodes any of which will do (then ``field`` is
+        required and guides the search).
     accept : callable
-        ``accept(k)``: whether arriving at ``goal`` at step ``k`` will do (for
-        instance: it can wait there until its manoeuvre starts).
+        ``accept(k)`` (``accept(k, node)`` for a set of goals): whether
+        arriving at the goal at step ``k`` will do (for instance: it can wait
+        there until its manoeuvre starts).
     turn_steps : int
         Steps of a quarter turn in place.
     avoid, allow : set, optional
         Nodes not to enter (for instance where modules will dock later),
         except those in ``allow``.
+    earliest : int
+        A step before which no arrival is accepted: the heuristic counts the
+        wait for it, so the search does not explore every way to wait.
+    field : list of int, optional
+        A :func:`distance_field` to ``goal`` around obstacles that stay: a
+        sharper heuristic than the Manhattan distance, and nodes it cannot
+        reach are not entered.
+    weight : float
+        Weighted A* (Pohl 1970): priority ``k + weight * h``.  Above 1 the
+        search expands far fewer states and the arrival may be up to
+        ``weight`` times the earliest.
 
     Returns
     -------
@@ -302,21 +356,34 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         The states from ``k0`` to the arrival, one per move (a wait is a move);
         ``None`` if none is found within ``max_expansions`` expansions.
     """
-    gi, gj = divmod(goal, grid.nj)
     nj = grid.nj
     free = res.free
+    if isinstance(goal, int):
+        gi, gj = divmod(goal, nj)
 
-    def h(n, a):
+        def done(n, k):
+            return n == goal and accept(k)
+    else:
+        gi = None
+
+        def done(n, k):
+            return n in goal and accept(k, n)
+
+    def h(n, a, k):
+        if gi is None:
+            d = field[n]
+            return d if k + d >= earliest else earliest - k
         ci, cj = divmod(n, nj)
         di, dj = abs(ci - gi), abs(cj - gj)
-        if (di and (dj or a == 1)) or (dj and a == 0):
-            return di + dj + turn_steps
-        return di + dj
+        d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
+        if field is not None and field[n] > d:
+            d = field[n]
+        return d if k + d >= earliest else earliest - k
 
-    h0 = h(node, axis)
+    h0 = h(node, axis, k0)
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
     start = (node, axis, k0)
-    heap = [(k0 + h0, h0, 0, start)]
+    heap = [(k0 + weight * h0, h0, 0, start)]
     parent = {start: None}
     count = 0
     expansions = 0
@@ -324,7 +391,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     while heap:
         _, _, _, state = pop(heap)
         n, a, k = state
-        if n == goal and accept(k):
+        if done(n, k):
             path = []
             while state is not None:
                 path.append((state[2], state[0], state[1]))
@@ -338,7 +405,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         k1 = k + 1
         succ = [(n, a, k1)]
         for m in along[a][n]:
-            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow):
+            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow) \
+                    and (field is None or field[m] >= 0):
                 succ.append((m, a, k1))
         if all(free(n, kk, owner) for kk in range(k1, k + turn_steps)):
             succ.append((n, 1 - a, k + turn_steps))
@@ -346,8 +414,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
             if st in parent:
                 continue
             parent[st] = state
-            hs = h(st[0], st[1])
+            hs = h(st[0], st[1], st[2])
             count += 1
-            push(heap, (st[2] + hs, hs, count, st))
+            push(heap, (st[2] + weight * hs, hs, count, st))
     return None
 

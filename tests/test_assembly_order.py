@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 
 from smores_cli.assembly_order import docking_order
 from smores_cli.errors import PlanningError
@@ -14,35 +15,85 @@ from smores_cli.planning import plan
 from smores_cli.spacetime import Grid
 
 
-def _order(topology, helpers=2):
+def _inputs(topology, helpers=2):
+    """(plan, targets, grid) of a topology, with a grid reaching well beyond its targets."""
     p = plan(topology, random_floor(len(topology.modules), 1, helpers=helpers))
     a = p.assignment
     base = a.targets.pose(a.root_module)
     targets = {m: relative(base, a.targets.pose(m))[0] for m in a.floor.modules.ids}
+    xy = np.array([t[:2] for t in targets.values()])
+    lo, hi = np.floor(xy.min(axis=0) / 0.1).astype(int) - 8, np.ceil(xy.max(axis=0) / 0.1).astype(int) + 8
+    return p, targets, Grid(0.1, tuple(lo), tuple(hi))
+
+
+def _order(topology, helpers=2, keep_groups=False):
+    p, targets, grid = _inputs(topology, helpers)
     actions = [act for g in p.groups for act in g.actions]
-    grid = Grid(0.1, (-60, -60), (60, 60))
-    return p, targets, actions, grid, docking_order(targets, p.groups, a.root_module, grid, 0.08, 0.1)
+    result = docking_order(targets, p.groups, p.assignment.root_module, grid, 0.08, 0.1, keep_groups=keep_groups)
+    return p, targets, actions, grid, result
+
+
+def _assert_valid(p, targets, actions, grid, result):
+    """The invariants of a docking order (see :class:`DockingOrder`)."""
+    root = p.assignment.root_module
+    parent = {act.module: act.to for act in actions}
+    position = {m: i for i, m in enumerate(result.order)}
+    assert len(result.order) == len(position) and set(position) == set(parent)
+    assert set(result.lanes) == set(position) and set(result.before) == set(position)
+    sides = [m for m in result.order if parent[m] == root and next(a for a in actions if a.module == m).to_face.is_side]
+    ends = [m for m in result.order if parent[m] == root and m not in sides]
+    if sides and ends:
+        assert max(position[m] for m in sides) < min(position[m] for m in ends)  # the root's sides first
+    ids = [root] + list(result.order)
+    tree = cKDTree(np.array([targets[k][:2] for k in ids]))
+    for m in result.order:
+        lane = result.lanes[m]
+        assert lane.module == m and lane.to == parent[m]
+        assert (lane.helper_node is None) == (next(a for a in actions if a.module == m).helper is None)
+        if parent[m] != root:
+            assert position[parent[m]] < position[m]  # children dock after parents
+            assert parent[m] in result.before[m]
+        for k in result.before[m]:
+            assert position.get(k, -1) < position[m]
+        for path in lane.phases(grid, 0.08, 0.1):  # clear of the root and every module docked before m
+            reach = float(np.linalg.norm(path - path[0], axis=1).max()) + 0.08
+            near = [i for i in tree.query_ball_point(path[0], reach) if i <= position[m]]
+            if near:
+                pts = np.array([targets[ids[i]][:2] for i in near])
+                assert point_path_distance(pts, path).min() >= 0.08 - 1e-9
 
 
 @settings(max_examples=20)
 @given(st.integers(2, 60), st.integers(0, 10_000))
 def test_every_approach_is_clear_of_the_modules_placed_before(n, seed):
-    p, targets, actions, grid, result = _order(random_topology(n, seed))
-    parent = {act.module: act.to for act in actions}
-    position = {m: i for i, m in enumerate(result.order)}
-    assert sorted(result.order, key=str) == sorted(parent, key=str)
-    root = p.assignment.root_module
-    for m in result.order:
-        if parent[m] != root:
-            assert position[parent[m]] < position[m]  # children dock after parents
-            assert parent[m] in result.before[m]
-        paths = result.lanes[m].phases(grid, 0.08, 0.1)
-        placed = [root] + list(result.order[:position[m]])
-        pts = np.array([targets[k][:2] for k in placed])
-        for path in paths:
-            assert point_path_distance(pts, path).min() >= 0.08 - 1e-9
-        for k in result.before[m]:
-            assert position.get(k, -1) < position[m]
+    _assert_valid(*_order(random_topology(n, seed)))
+
+
+@pytest.mark.parametrize("n, seed", [(200, 0), (300, 1), (300, 2), (400, 3), (500, 4)])
+def test_large_random_topologies_can_always_be_ordered(n, seed):
+    # trees this large used to close rings round empty pockets and narrow channels, which walled
+    # staging cells in; the generator now keeps its free cells joined to the outside by wide channels
+    _assert_valid(*_order(random_topology(n, seed), helpers=max(2, n // 10)))
+
+
+@pytest.mark.parametrize("n, seed", [(20, 0), (40, 1), (60, 2), (100, 3)])
+def test_kept_groups_dock_whole_and_in_order(n, seed):
+    p, targets, actions, grid, result = _order(random_topology(n, seed), keep_groups=True)
+    _assert_valid(p, targets, actions, grid, result)
+    group_of = {act.module: i for i, g in enumerate(p.groups) for act in g.actions}
+    assert [group_of[m] for m in result.order] == sorted(group_of[m] for m in result.order)
+
+
+def test_the_order_is_deterministic():
+    topology = random_topology(150, 5)
+    p, targets, grid = _inputs(topology, helpers=15)
+    args = (targets, p.groups, p.assignment.root_module, grid, 0.08, 0.1)
+    a, b = docking_order(*args), docking_order(*args)
+    assert a.order == b.order and a.before == b.before
+    for m in a.order:
+        la, lb = a.lanes[m], b.lanes[m]
+        assert (la.node, la.helper_node, la.to) == (lb.node, lb.helper_node, lb.to)
+        assert np.array_equal(la.staging, lb.staging) and np.array_equal(la.target, lb.target)
 
 
 def test_two_modules_facing_each_other_unconnected_cannot_be_assembled():

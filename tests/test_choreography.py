@@ -116,8 +116,8 @@ def test_a_broken_plan_is_never_returned(monkeypatch):
 
     original = choreography.choreograph
 
-    def colliding(p, kin, mode):
-        routed = original(p, kin, mode)
+    def colliding(p, kin, mode, progress=None):
+        routed = original(p, kin, mode, progress)
         routes = dict(routed.choreography.routes)
         a, b = list(routes)[:2]
         routes[a] = np.vstack([routes[a], [[routes[a][-1, 0] + 100, *routes[b][-1, 1:]]]])

@@ -238,7 +238,7 @@ def jobs(tmp_path_factory):
     for task in TASKS:  # the slow ones first
         submit(f"pipe:{task}", shell, "smores unfold topology.yaml | smores assign - --poses poses.yaml "
                                       "| smores sequence -", EXAMPLES / task)
-        submit(f"plan:{task}", run, ["plan", "topology.yaml", "poses.yaml"], EXAMPLES / task)
+        submit(f"plan:{task}", run, ["plan", "topology.yaml", "poses.yaml", "--no-routes"], EXAMPLES / task)
     plan_rc = futures["plan:rc-car"]
     submit("resequence", _after(plan_rc, lambda made: run(["sequence", "-"], folder("resequence"), made.out)))
     submit("assign-a-plan", _after(futures["plan:mobile-manipulator"], _assign_a_plan(folder("assign-a-plan"))))

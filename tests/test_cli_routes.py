@@ -1,4 +1,4 @@
-"""`smores plan --routes`, `smores route` and `smores check` through the real entry point."""
+"""`smores plan` (routed by default), `smores route` and `smores check` through the real entry point."""
 
 import json
 
@@ -14,10 +14,20 @@ def example(task, name):
 @pytest.fixture(scope="module")
 def routed_rc_car(tmp_path_factory):
     folder = tmp_path_factory.mktemp("routes")
-    r = run(["plan", example("rc-car", "topology.yaml"), example("rc-car", "poses.yaml"), "--routes",
-             "-o", "plan.json"], folder)
+    r = run(["plan", example("rc-car", "topology.yaml"), example("rc-car", "poses.yaml"), "-o", "plan.json"], folder)
     assert r.rc == 0, r.err
     return folder
+
+
+def test_plan_routes_by_default(routed_rc_car):
+    r = run(["plan", example("rc-car", "topology.yaml"), example("rc-car", "poses.yaml"), "--routes"],
+            routed_rc_car)
+    assert r.rc == 0 and r.err == "", r.err
+    assert r.out == (routed_rc_car / "plan.json").read_text()
+    assert "routes" in json.loads(r.out)
+    r = run(["plan", example("rc-car", "topology.yaml"), example("rc-car", "poses.yaml"), "--no-routes"],
+            routed_rc_car)
+    assert r.rc == 0 and not {"routes", "schedule", "makespan"} & set(json.loads(r.out))
 
 
 def test_routed_plan_checks_clean(routed_rc_car):
@@ -75,7 +85,7 @@ def test_check_rejects_broken_plans(routed_rc_car, edit, kind):
 
 def test_check_needs_routes(tmp_path):
     r = run(["plan", example("mobile-manipulator", "topology.yaml"), example("mobile-manipulator", "poses.yaml"),
-             "-o", "p.json"], tmp_path)
+             "--no-routes", "-o", "p.json"], tmp_path)
     assert r.rc == 0
     r = run(["check", "p.json"], tmp_path)
     assert r.rc == 1 and "no routes" in r.err

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.geometry import Face, child_offset, compose, parse_face, relative, wrap_angle
+from smores_cli.geometry import Face, child_offset, compose, parse_face, relative, segment_gaps, wrap_angle
 
 
 def test_face_frames_follow_fig5b_conventions():
@@ -65,3 +65,27 @@ def test_wrap_angle_range(theta):
     w = float(wrap_angle(theta))
     assert -math.pi <= w < math.pi
     assert math.cos(w) == pytest.approx(math.cos(theta), abs=1e-9)
+
+
+coord = st.floats(-1.0, 1.0, allow_nan=False)
+point = st.tuples(coord, coord)
+
+
+@given(st.lists(st.tuples(point, point, point, point), min_size=1, max_size=6))
+def test_segment_gaps_match_dense_sampling(quads):
+    a, b, p, q = (np.array([x[k] for x in quads]) for k in range(4))
+    gaps = segment_gaps(a, b, p, q)
+    s = np.linspace(0.0, 1.0, 201)
+    for n in range(len(quads)):
+        u = a[n] + s[:, None] * (b[n] - a[n])
+        v = p[n] + s[:, None] * (q[n] - p[n])
+        sampled = np.linalg.norm(u[:, None, :] - v[None, :, :], axis=2).min()
+        step = (np.linalg.norm(b[n] - a[n]) + np.linalg.norm(q[n] - p[n])) / 200
+        assert gaps[n] <= sampled + 1e-9
+        assert gaps[n] >= sampled - step - 1e-9
+
+
+def test_crossing_segments_have_no_gap_and_parallel_ones_their_offset():
+    gaps = segment_gaps([[0, 0], [0, 0]], [[1, 1], [1, 0]], [[0, 1], [0, 0.3]], [[1, 0], [1, 0.3]])
+    assert gaps[0] == 0.0
+    assert gaps[1] == pytest.approx(0.3)
