@@ -99,11 +99,6 @@ class _Planner:
             self.footprint[m] = set().union(*self.phase_nodes[m])
             self.structure[m] = set(grid.near(lane.target[0], lane.target[1], self.r))
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
-        self.future_count = {}
-        for nodes in self.structure.values():
-            for n in nodes:
-                self.future_count[n] = self.future_count.get(n, 0) + 1
-        self.future = set(self.future_count)
         tokens = _conflicts(self.phases, w)
         base = grid.size
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
@@ -266,12 +261,12 @@ class _Planner:
                 k = max(k + 1, bad + 1)  # the window must open later than the clash
         raise PlanningError(f"module {m!r} finds no free window to dock to {self.actions[m].to!r}", field="groups")
 
-    def route_to(self, e, goal, k_w, m):
-        """A* for ``e`` to ``goal`` (for action ``m``), leaving just in time to be there by step ``k_w``.
+    def route_to(self, e, goal, k_w):
+        """A* for ``e`` to ``goal``, leaving just in time to be there by step ``k_w``.
 
-        Tries first to keep off where later modules dock, then any way; if
-        both fail, a search guided by the distance around the structure in
-        place (kept for the action's further attempts).
+        If A* with the Manhattan heuristic fails, a weighted search guided by
+        the distance around the structure in place (kept for the action's
+        further attempts).
 
         Returns the grid path (states of :func:`search`) arriving earliest, or
         ``None`` if somebody stands at the goal or no path is found.
@@ -286,14 +281,14 @@ class _Planner:
         def accept(k):
             return k >= k_w or res.open(goal, k, k_w, (e,))
 
-        def attempt(avoid, cap, tries, field, weight=1.0):
+        def attempt(cap, tries, field, weight=1.0):
             best = None
             k_dep = max(ent.since, k_w - (est if field is None else field[ent.node] + est - di - dj))
             for _ in range(tries):  # just in time; earlier by the delay met, if late
                 k_open = res.opens(goal, k_dep, k_w, (e,))  # entering the goal holds it the step before
                 path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
-                              max_expansions=cap, avoid=avoid, allow=self.footprint[m],
-                              earliest=k_open + 1 if k_open > k_dep else 0, field=field, weight=weight)
+                              max_expansions=cap, earliest=k_open + 1 if k_open > k_dep else 0, field=field,
+                              weight=weight)
                 if path is not None and (best is None or path[-1][0] < best[-1][0]):
                     best = path
                 if best is not None and best[-1][0] <= k_w:
@@ -305,19 +300,13 @@ class _Planner:
             return best
 
         field = self.fields.get(goal)
-        best = None
         if field is None:
-            for avoid, cap, tries in ((self.future, 800, 1), (None, 6000, 3)):
-                path = attempt(avoid, cap, tries, None)
-                if path is not None and (best is None or path[-1][0] < best[-1][0]):
-                    best = path
-                if best is not None and best[-1][0] <= k_w:
-                    return best
+            best = attempt(6000, 3, None)
             if best is not None:
                 return best
             since, built = ent.since, res.structure
             field = self.fields[goal] = distance_field(self.grid, goal, lambda v: built.get(v, since + 1) > since)
-        return attempt(None, 30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
+        return attempt(30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
 
     def dock(self, m):
         res, grid = self.res, self.grid
@@ -357,7 +346,7 @@ class _Planner:
                 legs.reverse()  # whoever stands at the other's goal leaves first
             for e, goal in legs:
                 self.ent_since_floor(e, k_barrier)
-                path = self.route_to(e, goal, k_w, m)
+                path = self.route_to(e, goal, k_w)
                 if path is None:
                     problem = ("blocked", e, goal)
                     break
@@ -501,10 +490,6 @@ class _Planner:
             for node in nodes:
                 res.hold(node, k0, k1, owners, offgrid=True)
         res.add_structure(self.structure[m], k_struct)
-        for n in self.structure[m]:
-            self.future_count[n] -= 1
-            if not self.future_count[n]:
-                self.future.discard(n)
         self.ent[m].node = None
         if helper is not None:
             ent = self.ent[helper]

@@ -217,18 +217,27 @@ class Reservations:
 
     def free(self, node: int, k: int, owner) -> bool:
         """Whether ``owner`` may hold ``node`` (on the grid) during step ``k``."""
-        key = k * self.size + node
-        v = self.busy.get(key)
-        if v is not None and owner not in v:
-            return False
-        v = self.offgrid.get(key)
-        if v is not None and owner not in v:
-            return False
-        s = self.structure.get(node)
-        if s is not None and s <= k:
-            return False
-        d = self.idle.get(node)
-        return d is None or d[0] == owner or d[1] > k
+        return self.free_for(owner)(node, k)
+
+    def free_for(self, owner):
+        """``free(node, k)``: :meth:`free` for one owner, as a fast closure for searches."""
+        size = self.size
+        busy, offgrid, structure, idle = self.busy.get, self.offgrid.get, self.structure.get, self.idle.get
+
+        def free(node: int, k: int) -> bool:
+            key = k * size + node
+            v = busy(key)
+            if v is not None and owner not in v:
+                return False
+            v = offgrid(key)
+            if v is not None and owner not in v:
+                return False
+            s = structure(node)
+            if s is not None and s <= k:
+                return False
+            d = idle(node)
+            return d is None or d[0] == owner or d[1] > k
+        return free
 
     def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
@@ -320,8 +329,8 @@ class Reservations:
 
 
 def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, goal: int, accept,
-           turn_steps: int, max_expansions: int = 20000, horizon: int | None = None, avoid=None,
-           allow=frozenset(), earliest: int = 0, field=None, weight: float = 1.0):
+           turn_steps: int, max_expansions: int = 20000, horizon: int | None = None, earliest: int = 0,
+           field=None, weight: float = 1.0):
     """Earliest timed grid path from ``(node, axis)`` at step ``k0`` to ``goal`` (A*, Silver 2005).
 
     Parameters
@@ -335,9 +344,6 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         there until its manoeuvre starts).
     turn_steps : int
         Steps of a quarter turn in place.
-    avoid, allow : set, optional
-        Nodes not to enter (for instance where modules will dock later),
-        except those in ``allow``.
     earliest : int
         A step before which no arrival is accepted: the heuristic counts the
         wait for it, so the search does not explore every way to wait.
@@ -357,7 +363,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         ``None`` if none is found within ``max_expansions`` expansions.
     """
     nj = grid.nj
-    free = res.free
+    free = res.free_for(owner)
     if isinstance(goal, int):
         gi, gj = divmod(goal, nj)
 
@@ -388,6 +394,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     count = 0
     expansions = 0
     pop, push, along = heapq.heappop, heapq.heappush, grid.along
+    turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
     while heap:
         _, _, _, state = pop(heap)
         n, a, k = state
@@ -400,15 +407,14 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         expansions += 1
         if expansions > max_expansions:
             return None
-        if k >= limit or not free(n, k, owner):
+        if k >= limit or not free(n, k):
             continue
         k1 = k + 1
         succ = [(n, a, k1)]
         for m in along[a][n]:
-            if m is not None and free(m, k, owner) and (avoid is None or m not in avoid or m in allow) \
-                    and (field is None or field[m] >= 0):
+            if m is not None and free(m, k) and (field is None or field[m] >= 0):
                 succ.append((m, a, k1))
-        if all(free(n, kk, owner) for kk in range(k1, k + turn_steps)):
+        if not turn_wait or all(free(n, k + dk) for dk in turn_wait):
             succ.append((n, 1 - a, k + turn_steps))
         for st in succ:
             if st in parent:
@@ -418,4 +424,3 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
             count += 1
             push(heap, (st[2] + weight * hs, hs, count, st))
     return None
-
