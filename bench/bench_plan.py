@@ -9,7 +9,8 @@ any timing starts, as the user-facing ``topology.yaml`` and ``poses.yaml`` in a
 temporary directory.  Then:
 
 * **plan wall s** - wall-clock seconds (``time.perf_counter``) of the real CLI,
-  ``smores plan topology.yaml poses.yaml -o plan.json``, run as a child process:
+  ``smores plan topology.yaml poses.yaml --no-routes -o plan.json`` (no routes:
+  ``bench_routes.py`` measures those), run as a child process:
   interpreter start-up, imports, YAML parsing and schema checks, validation,
   root search, unfolding, assignment, sequencing and writing the JSON.  The
   CLI is run ``max(2, --repeat)`` times; the best (smallest) time is reported.
@@ -165,7 +166,7 @@ def bench_size(n: int, seed: int, repeat: int, smores: str, workdir: Path) -> Re
     walls, rss, outputs = [], [], []
     for run in range(max(2, repeat)):
         out = workdir / f"plan-{n}-{run}.json"
-        wall, peak = run_cli([smores, "plan", str(topo_path), str(poses_path), "-o", str(out)],
+        wall, peak = run_cli([smores, "plan", str(topo_path), str(poses_path), "--no-routes", "-o", str(out)],
                              workdir / f"stderr-{n}-{run}.txt")
         walls.append(wall)
         rss.append(peak)

@@ -291,9 +291,9 @@ class _Planner:
                               weight=weight)
                 if path is not None and (best is None or path[-1][0] < best[-1][0]):
                     best = path
-                if best is not None and best[-1][0] <= k_w:
-                    break
-                earlier = max(ent.since, k_dep - (est if path is None else path[-1][0] - k_w + 2))
+                if path is None or best[-1][0] <= k_w:
+                    break  # found in time, or not at all: leaving earlier will not find it
+                earlier = max(ent.since, k_dep - (path[-1][0] - k_w + 2))
                 if earlier == k_dep:
                     break
                 k_dep = earlier
@@ -610,6 +610,10 @@ def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "
     if kinematics.cell < width:
         raise InputError(f"grid cell {kinematics.cell} m is smaller than the module width {width} m", field="cell",
                          expected=f"a cell of at least {width} m")
+    if kinematics.approach_speed > kinematics.speed:
+        raise InputError(f"approach speed {kinematics.approach_speed} m/s exceeds the speed limit "
+                         f"{kinematics.speed} m/s", field="approach-speed",
+                         expected=f"an approach speed of at most {kinematics.speed} m/s")
     chor = _Planner(plan, kinematics, mode, progress).run()
     helper_of = {s.module: s.helper for s in chor.schedule}
     groups = tuple(replace(g, actions=tuple(replace(act, helper=helper_of[act.module]) for act in g.actions))

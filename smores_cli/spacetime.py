@@ -388,7 +388,9 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
 
     h0 = h(node, axis, k0)
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
-    start = (node, axis, k0)
+    # a state (node, axis, step) is the int (2 * step + axis) * size + node: cheaper to hash than a tuple
+    size = grid.size
+    start = (2 * k0 + axis) * size + node
     heap = [(k0 + weight * h0, h0, 0, start)]
     parent = {start: None}
     count = 0
@@ -396,12 +398,14 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     pop, push, along = heapq.heappop, heapq.heappush, grid.along
     turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
     while heap:
-        _, _, _, state = pop(heap)
-        n, a, k = state
+        state = pop(heap)[3]
+        ka, n = divmod(state, size)
+        k, a = ka >> 1, ka & 1
         if done(n, k):
             path = []
             while state is not None:
-                path.append((state[2], state[0], state[1]))
+                ka, n = divmod(state, size)
+                path.append((ka >> 1, n, ka & 1))
                 state = parent[state]
             return path[::-1]
         expansions += 1
@@ -410,17 +414,19 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         if k >= limit or not free(n, k):
             continue
         k1 = k + 1
-        succ = [(n, a, k1)]
+        base = (2 * k1 + a) * size
+        succ = [(base + n, n, a, k1)]
         for m in along[a][n]:
             if m is not None and free(m, k) and (field is None or field[m] >= 0):
-                succ.append((m, a, k1))
+                succ.append((base + m, m, a, k1))
         if not turn_wait or all(free(n, k + dk) for dk in turn_wait):
-            succ.append((n, 1 - a, k + turn_steps))
-        for st in succ:
+            kt = k + turn_steps
+            succ.append(((2 * kt + 1 - a) * size + n, n, 1 - a, kt))
+        for st, sn, sa, sk in succ:
             if st in parent:
                 continue
             parent[st] = state
-            hs = h(st[0], st[1], st[2])
+            hs = h(sn, sa, sk)
             count += 1
-            push(heap, (st[2] + weight * hs, hs, count, st))
+            push(heap, (sk + weight * hs, hs, count, st))
     return None

@@ -89,3 +89,13 @@ def test_check_needs_routes(tmp_path):
     assert r.rc == 0
     r = run(["check", "p.json"], tmp_path)
     assert r.rc == 1 and "no routes" in r.err
+
+
+@pytest.mark.parametrize("option, value, says", [("--approach-speed", "1", "exceeds the speed limit"),
+                                                  ("--cell", "0.05", "smaller than the module width")])
+def test_impossible_limits_are_one_clear_error(tmp_path, option, value, says):
+    r = run(["plan", example("rc-car", "topology.yaml"), example("rc-car", "poses.yaml"), option, value,
+             "-o", "out.json"], tmp_path)
+    assert r.rc == 1 and r.out == "" and r.err.count("\n") == 1 and "Traceback" not in r.err
+    assert r.err.startswith(f"smores: error: {option[2:]}: ") and says in r.err
+    assert not (tmp_path / "out.json").exists()
