@@ -1,19 +1,30 @@
 """Routing benchmark: makespan of the pipelined vs the paper schedule, and planning time with routes.
 
-Run by ``make bench``.  For random valid instances (``smores_cli.generation``,
-one helper per ten modules, at least two) it plans routes with both schedules and reports, per size: how
-many instances were routed, the median makespan ratio pipelined / paper over
-instances both schedules routed, the median makespan / lower bound (see
-:func:`lower_bound`), and the median planning time (s, wall, in-process).
-Failures are counted, not hidden.
+Run by ``make bench``.  Random valid instances come from
+:mod:`smores_cli.generation`, with one helper per ten modules (at least two).
+
+* **Table 1** (``--sizes``, ``--seeds`` instances each, in process): routes
+  with both schedules; how many instances were routed (failures are counted,
+  not hidden, and printed on stderr), the median makespan ratio pipelined /
+  paper over instances both routed, the median makespan over
+  :func:`lower_bound` (a true lower bound) and over :func:`chain_sum` (the
+  issue's formula, not a bound for pipelined schedules), and the median
+  routing time (s, wall, :func:`smores_cli.planning.route_plan` incl. the
+  safety check).
+* **Table 2** (``--scale``): the real CLI ``smores plan`` (routed, pipelined)
+  on one instance per size as a child process: wall seconds (start-up, YAML,
+  planning, routing, check, JSON) and peak RSS from ``os.wait4``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -43,40 +54,97 @@ def lower_bound(p, kin: Kinematics) -> float:
     return max(done.values())
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="10,20,40,60")
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--helpers", type=int, default=None, help="helpers (default: one per 10 modules, >= 2)")
-    args = parser.parse_args(argv)
-    kin = Kinematics()
-    print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/LB (pipelined) "
-          "| median plan s (pipelined) |")
-    print("|---:|---:|---:|---:|---:|---:|")
-    for n in (int(s) for s in args.sizes.split(",")):
+def chain_sum(p, kin: Kinematics) -> float:
+    """The issue's formula, seconds: the longest dependency chain of (straight-line travel + approach + dock).
+
+    Not a bound for pipelined schedules (travel overlaps the parents' docking);
+    reported next to :func:`lower_bound` for comparison.
+    """
+    a = p.assignment
+    done = {a.root_module: 0.0}
+    for g in p.groups:
+        for act in g.actions:
+            d = float(np.linalg.norm(a.floor.modules.pose(act.module)[:2] - a.targets.pose(act.module)[:2]))
+            done[act.module] = done[act.to] + d / kin.speed + kin.cell / kin.approach_speed + kin.dock_time
+    return max(done.values())
+
+
+def helpers_for(n: int) -> int:
+    return max(2, -(-n // 10))
+
+
+def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
+    """Table 1: both schedules on ``seeds`` random instances per size, in process."""
+    print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/LB "
+          "| median makespan/chain sum | median plan s |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    pooled = []
+    for n in sizes:
         ok = {"pipelined": 0, "paper": 0}
-        ratios, bounds, times = [], [], []
-        for seed in range(args.seeds):
+        ratios, bounds, chains, times = [], [], [], []
+        for seed in range(seeds):
             print(f"n={n} seed={seed}", file=sys.stderr, flush=True)
-            helpers = args.helpers if args.helpers is not None else max(2, -(-n // 10))
-            sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers))
+            sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers or helpers_for(n)))
             spans = {}
             for mode in ("pipelined", "paper"):
                 t0 = time.perf_counter()
                 try:
                     routed = route_plan(sequenced, mode, kin)
-                except PlanningError:
+                except PlanningError as err:
+                    print(f"  {mode}: {err}", file=sys.stderr, flush=True)
                     continue
                 if mode == "pipelined":
                     times.append(time.perf_counter() - t0)
                     bounds.append(routed.choreography.makespan / lower_bound(routed, kin))
+                    chains.append(routed.choreography.makespan / chain_sum(routed, kin))
                 ok[mode] += 1
                 spans[mode] = routed.choreography.makespan
             if len(spans) == 2:
                 ratios.append(spans["pipelined"] / spans["paper"])
-        med = lambda xs: f"{statistics.median(xs):.2f}" if xs else "-"  # noqa: E731
-        print(f"| {n} | {ok['pipelined']}/{args.seeds} | {ok['paper']}/{args.seeds} | {med(ratios)} | {med(bounds)} "
-              f"| {med(times)} |", flush=True)
+        pooled += ratios
+        print(f"| {n} | {ok['pipelined']}/{seeds} | {ok['paper']}/{seeds} | {_median(ratios)} | {_median(bounds)} "
+              f"| {_median(chains)} | {_median(times)} |", flush=True)
+    print(f"\nAll sizes: median pipelined/paper {_median(pooled)} over {len(pooled)} instances.")
+
+
+def _median(xs) -> str:
+    return f"{statistics.median(xs):.2f}" if xs else "-"
+
+
+def scaling(sizes, seed: int, helpers) -> None:
+    """Table 2: the real CLI, ``smores plan`` (routed, pipelined) as a child process: wall s and peak RSS."""
+    from bench_plan import poses_document, run_cli, smores_executable, topology_document, write_yaml
+
+    smores = smores_executable()
+    print("| modules | helpers | smores plan wall s | peak RSS MiB | makespan s | plan JSON MB |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        for n in sizes:
+            print(f"scaling n={n}", file=sys.stderr, flush=True)
+            h = helpers or helpers_for(n)
+            write_yaml(topology_document(random_topology(n, seed)), work / "t.yaml")
+            write_yaml(poses_document(random_floor(n, seed, helpers=h)), work / "p.yaml")
+            out = work / "plan.json"
+            wall, rss = run_cli([smores, "plan", str(work / "t.yaml"), str(work / "p.yaml"), "-o", str(out)],
+                                work / "stderr.txt")
+            makespan = json.loads(out.read_text())["makespan"]
+            print(f"| {n} | {h} | {wall:.1f} | {rss:.0f} | {makespan:.0f} | {out.stat().st_size / 1e6:.1f} |",
+                  flush=True)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="10,20,40,60", help="table 1 sizes")
+    parser.add_argument("--seeds", type=int, default=5, help="table 1 instances per size")
+    parser.add_argument("--scale", default="100,300,1000", help="table 2 sizes ('' to skip)")
+    parser.add_argument("--seed", type=int, default=0, help="table 2 instance seed")
+    parser.add_argument("--helpers", type=int, default=None, help="helpers (default: one per 10 modules, >= 2)")
+    args = parser.parse_args(argv)
+    makespans([int(s) for s in args.sizes.split(",") if s], args.seeds, args.helpers, Kinematics())
+    if args.scale:
+        print()
+        scaling([int(s) for s in args.scale.split(",")], args.seed, args.helpers)
     return 0
 
 

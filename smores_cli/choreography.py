@@ -165,7 +165,7 @@ class _Planner:
         path = next((p for p in paths if p is not None), None)
         if path is None and cands:
             since, built = ent.since, res.structure
-            field = distance_field(grid, cands, lambda v: built.get(v, since + 1) > since)
+            field = distance_field(grid, cands, (v for v, k in built.items() if k <= since))
             if field[ent.node] >= 0:
                 path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
                               lambda k, p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=30000,
@@ -305,7 +305,7 @@ class _Planner:
             if best is not None:
                 return best
             since, built = ent.since, res.structure
-            field = self.fields[goal] = distance_field(self.grid, goal, lambda v: built.get(v, since + 1) > since)
+            field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since))
         return attempt(30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
 
     def dock(self, m):

@@ -40,6 +40,8 @@ import math
 from collections import deque
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from .geometry import point_path_distance
 
@@ -73,6 +75,15 @@ class Grid:
             [(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
             [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)],
         )
+
+    def edges(self) -> tuple:
+        """``(u, v)``: int arrays of every pair of neighbouring nodes, each pair once."""
+        if not hasattr(self, "_edges"):
+            ids = np.arange(self.size).reshape(self.ni, self.nj)
+            u = np.concatenate([ids[:-1, :].ravel(), ids[:, :-1].ravel()])
+            v = np.concatenate([ids[1:, :].ravel(), ids[:, 1:].ravel()])
+            self._edges = (u, v)
+        return self._edges
 
     def node(self, i: int, j: int) -> int | None:
         """The node at lattice ``(i, j)``, or ``None`` outside the grid."""
@@ -168,28 +179,23 @@ def breadth_first(grid: Grid, start: int, passable):
                 queue.append(v)
 
 
-def distance_field(grid: Grid, goals, passable) -> list:
-    """Steps from every node to the nearest of ``goals`` (a node or nodes) over ``passable`` nodes, breadth
-    first; -1 where none can be reached.
+def distance_field(grid: Grid, goals, blocked) -> list:
+    """Steps from every node to the nearest of ``goals`` (a node or nodes) avoiding the ``blocked`` nodes
+    (breadth first, scipy's csgraph); -1 where none can be reached.
 
-    With ``passable`` excluding only what stays blocked for the rest of a
-    search (structure already in place), the field is an admissible heuristic
-    for :func:`search` and its unreachable nodes can be pruned.
+    With ``blocked`` holding only what stays blocked for the rest of a search
+    (structure already in place), the field is an admissible heuristic for
+    :func:`search` and its unreachable nodes can be pruned.
     """
     seeds = [goals] if isinstance(goals, int) else sorted(goals)
-    dist = [-1] * grid.size
-    for g in seeds:
-        dist[g] = 0
-    queue = deque(seeds)
-    nbrs = grid.neighbours
-    while queue:
-        u = queue.popleft()
-        du = dist[u] + 1
-        for v in nbrs(u):
-            if dist[v] < 0 and passable(v):
-                dist[v] = du
-                queue.append(v)
-    return dist
+    ok = np.ones(grid.size, dtype=bool)
+    ok[np.fromiter(blocked, dtype=np.intp)] = False
+    ok[seeds] = True
+    u, v = grid.edges()
+    keep = ok[u] & ok[v]
+    graph = csr_matrix((np.ones(int(keep.sum())), (u[keep], v[keep])), shape=(grid.size, grid.size))
+    dist = dijkstra(graph, directed=False, unweighted=True, indices=seeds, min_only=True)
+    return np.where(np.isfinite(dist), dist, -1).astype(int).tolist()
 
 
 class Reservations:

@@ -110,6 +110,18 @@ def test_random_trees_get_a_safe_plan_or_a_clear_refusal(n, seed, mode):
     assert plain == [[dataclasses.replace(a, helper=a.helper is not None) for a in g.actions] for g in sequenced.groups]
 
 
+@pytest.mark.parametrize("mode", ["pipelined", "paper"])
+@pytest.mark.parametrize("n, seed", [(60, 3), (100, 1), (150, 2)])
+def test_larger_random_trees_with_many_helpers_are_routed_safely(n, seed, mode):
+    # the generator keeps lanes open, pockets and narrow channels out: these must route, not be refused
+    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=n // 10), routes=True, schedule=mode)
+    assert check_plan(p) == ()
+    helpers = {s.helper for s in p.choreography.schedule if s.helper is not None}
+    assert len(helpers) > 1  # several helpers work in parallel
+    busy = sorted((s.pickup, s.release, s.helper) for s in p.choreography.schedule if s.helper is not None)
+    assert any(a[2] != b[2] and b[0] < a[1] for a, b in zip(busy[:-1], busy[1:]))  # overlapping in time
+
+
 def test_a_broken_plan_is_never_returned(monkeypatch):
     # if the router ever produced a colliding plan, the built-in check refuses it
     from smores_cli import choreography
@@ -126,3 +138,10 @@ def test_a_broken_plan_is_never_returned(monkeypatch):
     monkeypatch.setattr(choreography, "choreograph", colliding)
     with pytest.raises(PlanningError, match="safety check"):
         plan(*load_task("holonomic-vehicle"), routes=True)
+
+
+def test_progress_is_reported_once_per_action():
+    calls = []
+    p = plan(*load_task("rc-car"), routes=True, progress=lambda done, total: calls.append((done, total)))
+    n = sum(len(g.actions) for g in p.groups)
+    assert calls == [(i, n) for i in range(1, n + 1)]

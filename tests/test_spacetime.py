@@ -7,7 +7,10 @@ import pytest
 
 from smores_cli.motion import min_distance
 from smores_cli.geometry import point_path_distance
-from smores_cli.spacetime import Grid, Reservations, clearance_radius, search
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from smores_cli.spacetime import Grid, Reservations, clearance_radius, distance_field, search
 
 MOVES = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
 
@@ -79,3 +82,73 @@ def test_a_smaller_clearance_radius_would_not_keep_edges_w_away():
     q = np.array([c / 2, w - 1e-6])
     assert point_path_distance(q[None, :], np.array([a, b]))[0] < w
     assert min(np.linalg.norm(q - a), np.linalg.norm(q - b)) == pytest.approx(clearance_radius(w, c), abs=1e-5)
+
+
+def _bfs(grid, goals, blocked):
+    """Oracle: plain breadth-first distances on the 4-neighbour grid."""
+    dist = {g: 0 for g in goals}
+    frontier = list(goals)
+    while frontier:
+        nxt = []
+        for u in frontier:
+            i, j = grid.ij(u)
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                v = grid.node(i + di, j + dj)
+                if v is not None and v not in dist and v not in blocked:
+                    dist[v] = dist[u] + 1
+                    nxt.append(v)
+        frontier = nxt
+    return [dist.get(n, -1) for n in range(grid.size)]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10**6), st.floats(0.0, 0.5), st.integers(1, 3))
+def test_distance_field_is_breadth_first_around_blocked_nodes(seed, density, goals):
+    rng = np.random.default_rng(seed)
+    grid = Grid(0.1, (-3, -2), (6, 5))
+    blocked = {n for n in range(grid.size) if rng.random() < density}
+    seeds = {int(g) for g in rng.choice(grid.size, size=goals, replace=False)}
+    goal = next(iter(seeds)) if goals == 1 else seeds
+    assert distance_field(grid, goal, blocked) == _bfs(grid, sorted(seeds), blocked - seeds)
+
+
+def _wall():
+    """A 7 x 7 grid with a wall across the middle row, open at its right end."""
+    grid = Grid(0.1, (0, 0), (6, 6))
+    res = Reservations(grid.size)
+    res.add_structure([grid.node(i, 3) for i in range(6)], 0)
+    return grid, res
+
+
+def test_a_distance_field_finds_the_way_round_a_wall_with_few_expansions():
+    grid, res = _wall()
+    start, goal = grid.node(0, 0), grid.node(0, 6)
+    field = distance_field(grid, goal, [n for n in res.structure])
+    assert field[start] == 6 + 6 + 6  # to the gap at i = 6, through it, back to i = 0
+    path = search(res, grid, "me", start, 1, 0, goal, lambda k: True, turn_steps=1, field=field)
+    assert path[-1][1] == goal and all(n not in res.structure for _, n, _ in path)
+    # blind to the wall, the Manhattan heuristic runs out of expansions the guided search does not need
+    assert search(res, grid, "me", start, 1, 0, goal, lambda k: True, turn_steps=1, max_expansions=40) is None
+    assert search(res, grid, "me", start, 1, 0, goal, lambda k: True, turn_steps=1, max_expansions=40,
+                  field=field, weight=2.0) is not None
+
+
+def test_search_to_any_of_several_goals_takes_the_nearest_acceptable():
+    grid = Grid(0.1, (0, 0), (8, 0))
+    res = Reservations(grid.size)
+    near, far = grid.node(2, 0), grid.node(7, 0)
+    goals = frozenset({near, far})
+    path = search(res, grid, "me", grid.node(4, 0), 0, 0, goals, lambda k, n: n != near, turn_steps=1,
+                  field=distance_field(grid, goals, []))
+    assert path[-1][1] == far and path[-1][0] == 3
+
+
+def test_earliest_arrival_is_respected_without_exploring_every_wait():
+    grid = Grid(0.1, (0, 0), (20, 20))
+    res = Reservations(grid.size)
+    start, goal = grid.node(0, 0), grid.node(5, 0)
+    accept = lambda k: k >= 60  # noqa: E731
+    path = search(res, grid, "me", start, 0, 0, goal, accept, turn_steps=1, earliest=60, max_expansions=400)
+    assert path is not None and path[-1][0] == 60 and path[-1][1] == goal
+    # the same search without the hint waits everywhere on the 21 x 21 grid first
+    assert search(res, grid, "me", start, 0, 0, goal, accept, turn_steps=1, max_expansions=400) is None
