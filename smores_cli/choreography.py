@@ -12,10 +12,14 @@ Every module's trajectory from where it stands to docked:
    Binder et al. 2019) on a space-time reservation table
    (:mod:`smores_cli.spacetime`): the earliest window in which the action's
    footprint (every node within ``sqrt(w^2 + c^2/4)`` of its manoeuvre) is
-   free is found, the module (and its helper) are routed by A* to their staging
-   nodes to arrive by then, and the footprint is held for the window.  Idle
-   modules standing where a footprint falls, or in the way of a route, are
-   first sent to parking nodes out of the build zone (*push*); a route that
+   free, its staging nodes can be entered and its helper can leave its
+   parking node afterwards is found; the module (and its helper) are routed
+   by A* to their staging nodes to arrive by then (a weighted A* guided by
+   the distance around the structure where the Manhattan heuristic fails),
+   and the footprint is held for the window.  Idle modules standing where a
+   footprint falls, or in the way of a route, are first sent to parking nodes
+   out of the build zone that no route crosses later (*push*; a module and
+   its helper on each other's staging nodes: one steps aside); a route that
    cannot be found at the first window is tried at later ones (*wait*) before
    the plan fails with an error naming the module.
 4. **Dock** (Sec. 5.3.2-5.3.3, :mod:`smores_cli.staging`): staging node ->

@@ -31,6 +31,8 @@ References
 Silver, D. (2005). Cooperative pathfinding.  AIIDE.
 Binder, B., Beck, F., Konig, F., Bader, M. (2019). Multi robot route planning
 (MRRP): extended spatial-temporal prioritized planning.  IROS.
+Pohl, I. (1970). Heuristic search viewed as path finding in a graph.
+Artificial Intelligence 1(3-4).
 """
 
 from __future__ import annotations
