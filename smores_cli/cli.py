@@ -271,6 +271,55 @@ def plan(topology, poses, spanning_tree, routing, output):
 
 @main.command()
 @click.argument("plan_file", metavar="PLAN", type=input_path)
+@click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
+              help="Write the run to this MCAP file (Foxglove-readable).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the motion-capture noise.")
+@click.option("--pose-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="Motion-capture position noise (standard deviation), m.")
+@click.option("--heading-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="Motion-capture heading noise (standard deviation), rad.")
+@click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Simulated seconds before the run stops as failed [default: 3 x the planned makespan + 120].")
+@click.option("--gui", is_flag=True, help="Open PyBullet's viewer (needs a display).")
+@output_option
+def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui, output):
+    """Run a routed plan in a PyBullet simulation; print a smores.report/1 report.
+
+    Exits 0 only if every dock happened and the connections held equal the target topology's.
+    """
+    from .simulation import simulate as simulate_core
+
+    doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    plan = _core(docs.read_plan, doc, sources={"topology": src})
+    if plan.choreography is None:
+        raise InputError("the plan has no routes", file=src.file, field="routes",
+                         expected="a routed plan (smores plan routes by default; or smores route PLAN)")
+    with _Progress("simulating") as progress:
+        report = simulate_core(plan, doc, seed=seed, pose_noise=pose_noise, heading_noise=heading_noise,
+                               max_time=max_time, gui=gui, log_path=log_path, progress=progress)
+    _emit(report, output)
+    if not report["success"]:
+        click.echo(f"smores: error: {src.file}: simulation failed: {report['message']}", err=True)
+        sys.exit(1)
+
+
+@main.command()
+@click.argument("run_file", metavar="RUN.mcap", type=click.Path(dir_okay=False))
+@click.option("--kind", type=click.Choice(["paths", "alignment", "timeline"]), default="paths", show_default=True,
+              help="paths: every module's path (Fig. 9/14/17); alignment: pose adjustment (Fig. 12); "
+                   "timeline: a Gantt chart of the actions.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), required=True,
+              help="The PNG to write (atomically).")
+def plot(run_file, kind, output):
+    """Plot a run logged by smores simulate or smores execute."""
+    from .io.plots import plot_run
+    from .io.runlog import read_run
+
+    plot_run(read_run(run_file), kind, output)
+
+
+@main.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
 def summary(plan_file):
     """Print a short human summary of a plan (text, not JSON)."""
     doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))

@@ -23,13 +23,14 @@ from ..unfolding import unfold
 from ..validation import check_structure
 
 __all__ = [
-    "UNFOLDED", "ASSIGNED", "PLAN",
+    "UNFOLDED", "ASSIGNED", "PLAN", "REPORT",
     "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
-    "check_document",
+    "check_document", "report_document",
     "read_unfolding", "read_assignment", "read_plan",
 ]
 
 UNFOLDED, ASSIGNED, PLAN = "smores.unfolded/1", "smores.assigned/1", "smores.plan/1"
+REPORT = "smores.report/1"
 
 
 def _pose(row) -> dict:
@@ -142,6 +143,29 @@ def _scheduled(s: ScheduledAction) -> dict:
     if s.helper is not None:
         out.update(helper=s.helper, pickup=round(s.pickup, ROUND), release=round(s.release, ROUND))
     return out
+
+
+def report_document(outcome, world: str) -> dict:
+    """``smores.report/1``: what a run of a plan did (``smores simulate``, ``smores execute``); seconds of
+    world time (simulated or wall), ``realtime_factor`` = world time / wall time."""
+    def t(x):
+        return None if x is None else round(x, ROUND)
+    return {
+        "format": REPORT,
+        "world": world,
+        "success": outcome.success,
+        "message": outcome.message,
+        "makespan": t(outcome.makespan),
+        "connections": outcome.connections,
+        "actions": [{"module": r.module, "to": r.to, "helper": r.helper, "outcome": r.outcome,
+                     "retries": r.retries, "start": t(r.start), "aligned": t(r.aligned), "docked": t(r.docked)}
+                    for r in outcome.actions],
+        "sim_time": t(outcome.sim_time),
+        "wall_time": round(outcome.wall_time, 3),
+        "realtime_factor": round(outcome.sim_time / outcome.wall_time, 2) if outcome.wall_time > 0 else None,
+        "interrupted": outcome.interrupted,
+        "final_poses": {str(e): [round(float(v), ROUND) for v in p] for e, p in outcome.final_poses.items()},
+    }
 
 
 def check_document(violations) -> dict:

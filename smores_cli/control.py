@@ -1,0 +1,115 @@
+"""Motion controllers of a SMORES-EP module: route following, pose adjustment, approach (Sec. 5.3).
+
+Pure functions from poses (m, rad) to body velocities ``(v, omega)`` (m/s,
+rad/s) of the differential-drive model (Eq. 4); the executive
+(:mod:`smores_cli.executive`) calls them at 40 Hz with motion-capture poses.
+
+* :func:`track` follows a timed route (Sec. 5.3.1): feed-forward of the
+  route's own velocities plus feedback on the error in the body frame
+  (Kanayama et al. 1990, with a heading gain that keeps reversing stable).
+* :func:`adjust` is the pose adjustment of Sec. 5.3.2: Eq. 6 drives y' and
+  theta' to zero (TOP/BOTTOM docks); its counterpart drives x' and theta' to
+  zero (LEFT/RIGHT docks), from ``x_dot' = cos(theta') v``.
+* The approach (Sec. 5.3.3) is :func:`track` on the route's straight last
+  leg: the heading is held by the feedback.
+
+References
+----------
+Kanayama, Y., Kimura, Y., Miyazaki, F., Noguchi, T. (1990). A stable tracking
+control method for an autonomous mobile robot.  ICRA.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .geometry import relative, wrap_angle
+
+__all__ = ["Reference", "reference", "track", "adjust", "aligned", "clip"]
+
+K_ADJUST = (2.0, 1.0)  # Eq. 6: K = diag(2, 1) (1/s)
+_SIN_FLOOR = 0.05  # |sin theta'| used below this in Eq. 6's inverse (the law is singular at theta' = 0)
+
+
+class Reference:
+    """A route's pose and velocities at one time: ``x, y, theta`` (m, rad), ``v`` (m/s, signed), ``omega``."""
+
+    __slots__ = ("x", "y", "theta", "v", "omega")
+
+    def __init__(self, x, y, theta, v, omega):
+        self.x, self.y, self.theta, self.v, self.omega = x, y, theta, v, omega
+
+
+def reference(rows: np.ndarray, t: float) -> Reference:
+    """Where a piecewise-linear route ``rows`` (n, 4: t, x, y, theta) is at time ``t`` (s), and how fast.
+
+    Before the first row the route stands at its start, after the last at its end.
+    """
+    times = rows[:, 0]
+    if t <= times[0] or len(rows) == 1:
+        r = rows[0]
+        return Reference(r[1], r[2], r[3], 0.0, 0.0)
+    if t >= times[-1]:
+        r = rows[-1]
+        return Reference(r[1], r[2], r[3], 0.0, 0.0)
+    i = int(np.searchsorted(times, t, side="right")) - 1
+    a, b = rows[i], rows[i + 1]
+    span = b[0] - a[0]
+    if span <= 0:
+        return Reference(b[1], b[2], b[3], 0.0, 0.0)
+    s = (t - a[0]) / span
+    x, y, th = a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2]), a[3] + s * (b[3] - a[3])
+    vx, vy = (b[1] - a[1]) / span, (b[2] - a[2]) / span
+    return Reference(x, y, th, vx * math.cos(th) + vy * math.sin(th), (b[3] - a[3]) / span)
+
+
+def clip(v: float, omega: float, max_speed: float, max_turn_rate: float) -> tuple:
+    """``(v, omega)`` within the kinematic limits (m/s, rad/s)."""
+    return max(-max_speed, min(max_speed, v)), max(-max_turn_rate, min(max_turn_rate, omega))
+
+
+def track(pose, ref: Reference, gains=(3.0, 2000.0, 4.0)) -> tuple:
+    """Body velocities that follow ``ref`` from ``pose`` (x, y, theta): route following and approach.
+
+    ``v = v_r cos(e_theta) + k_x e_x``, ``omega = omega_r + v_r k_y e_y + k_theta sin(e_theta)``,
+    with the errors in the body frame (Kanayama et al. 1990; the heading term
+    does not scale with ``v_r``, so it also holds the heading when standing or
+    reversing).  ``gains``: k_x (1/s), k_y (1/m^2), k_theta (1/s).
+    """
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = ref.x - x, ref.y - y
+    ex, ey = c * dx + s * dy, -s * dx + c * dy
+    eth = float(wrap_angle(ref.theta - th))
+    kx, ky, kth = gains
+    return ref.v * math.cos(eth) + kx * ex, ref.omega + ref.v * ky * ey + kth * math.sin(eth)
+
+
+def adjust(pose, goal, axis: str, gains=K_ADJUST) -> tuple:
+    """Pose adjustment (Sec. 5.3.2): body velocities that drive the pose relative to ``goal`` to the face's line.
+
+    ``axis="y"`` (TOP/BOTTOM docks, Eq. 6): ``v = -k1 y' / sin(theta')``,
+    ``omega = -k2 theta'``, so that ``y_dot' = -k1 y'``.  ``axis="x"``
+    (LEFT/RIGHT docks): ``v = -k1 x' / cos(theta')``, ``omega = -k2 theta'``.
+    ``goal``: the module's target pose (x, y, theta), the frame of x', y',
+    theta'.  Eq. 6 is singular at theta' = 0; there ``|sin theta'|`` is
+    floored at 0.05 and the limits clip ``v`` (the executive's job).
+    """
+    xp, yp, thp = relative(np.asarray(goal, dtype=float), np.asarray(pose, dtype=float))[0]
+    k1, k2 = gains
+    if axis == "y":
+        s = math.sin(thp)
+        s = math.copysign(max(abs(s), _SIN_FLOOR), s if s != 0 else 1.0)
+        return -k1 * yp / s, -k2 * thp
+    if axis == "x":
+        return -k1 * xp / max(math.cos(thp), _SIN_FLOOR), -k2 * thp
+    raise ValueError(f"axis must be 'x' or 'y', not {axis!r}")
+
+
+def aligned(pose, goal, axis: str, tol_offset: float = 0.002, tol_heading: float = 0.015) -> tuple:
+    """``(done, x', y', theta')``: whether the controlled offset (m) and heading (rad) are within tolerance."""
+    xp, yp, thp = relative(np.asarray(goal, dtype=float), np.asarray(pose, dtype=float))[0]
+    off = yp if axis == "y" else xp
+    return abs(off) <= tol_offset and abs(thp) <= tol_heading, float(xp), float(yp), float(thp)

@@ -1,0 +1,421 @@
+"""The plan executive: runs a routed plan on a fleet, closed loop (Sec. 5.3, 6).
+
+One executive for every world: it talks only to a :class:`~smores_cli.fleet.Fleet`
+(poses in from motion capture; body velocities and EP-Face commands out), so
+the PyBullet simulation and the UDP hardware link run the same code.
+
+How a plan runs.  A *plan clock* tau runs through the plan's schedule; every
+module and helper follows its route at tau with :func:`~smores_cli.control.track`
+(40 Hz).  At the plan's checkpoints the clock stops while the modules
+concerned act and everybody else stands still on their routes, so the plan's
+collision-free timing is kept however long an action takes:
+
+* *gate*: a dock waits until its dependencies (its parent, and for the root's
+  TOP/BOTTOM children the root's LEFT/RIGHT children) are docked for real;
+* *pose adjustment* (Sec. 5.3.2): at the staging point the module runs Eq. 6
+  (``y'``, ``theta'``; TOP/BOTTOM docks) or its counterpart (``x'``,
+  ``theta'``; LEFT/RIGHT docks, before its helper comes) until aligned; a
+  helper aligns itself to the module it is to lift;
+* *approach* (Sec. 5.3.3): the face is energised and the route's straight last
+  leg is followed with the heading held;
+* *confirm*: the connection must be reported by the connectors; if it is not
+  there in time the module backs off to the staging point, re-aligns and
+  approaches again, a bounded number of times, then the action fails.
+
+A helped action (Sec. 5.3.3): the module aligns at its staging point, the
+helper aligns and approaches with its TOP energised, docks to the module's
+outer face (*pickup*), pushes it home (the module's face energised), and once
+the module is docked releases its TOP (*release*) and backs off.
+
+The result is a :class:`Outcome`; the caller logs through ``log`` (any object
+with the methods of :class:`smores_cli.io.runlog.RunLog`, or ``None``).
+"""
+
+from __future__ import annotations
+
+import math
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .control import Reference, adjust, aligned, clip, reference, track
+from .errors import InputError
+from .fleet import connection_key, wheel_speeds
+from .geometry import Face
+from .model import Plan, id_key
+
+__all__ = ["Outcome", "ActionRecord", "execute", "CONTROL_HZ"]
+
+CONTROL_HZ = 40.0  # command loop (Sec. 3: ~40 Hz UDP exchange)
+POSE_LOG_HZ = 20.0  # /modules/<id>/pose and /tf
+SCENE_LOG_HZ = 2.0  # /scene
+ALIGN_TIMEOUT = 6.0  # s of pose adjustment before the action retries
+CONFIRM_WAIT = 2.0  # s past the planned dock before a dock counts as missed
+RETRIES = 3
+
+
+@dataclass
+class ActionRecord:
+    """What happened to one assembly action (simulated or wall seconds from the start)."""
+
+    module: object
+    to: object
+    helper: object = None
+    start: float | None = None
+    aligned: float | None = None
+    docked: float | None = None
+    outcome: str = "pending"
+    retries: int = 0
+
+
+@dataclass
+class Outcome:
+    """The run's result: ``success`` means every action docked and the world holds exactly the target's
+    connections."""
+
+    success: bool
+    makespan: float | None
+    connections: list
+    actions: list
+    sim_time: float
+    wall_time: float
+    message: str = ""
+    interrupted: bool = False
+    final_poses: dict = field(default_factory=dict)
+
+
+class _Step:
+    """A checkpoint of the plan clock: at plan time ``tau`` entity ``who`` does ``kind``."""
+
+    __slots__ = ("tau", "order", "kind", "who", "action")
+
+    def __init__(self, tau, order, kind, who, action):
+        self.tau, self.order, self.kind, self.who, self.action = tau, order, kind, who, action
+
+
+class _Runner:
+    def __init__(self, plan: Plan, fleet, log, max_time: float, retries: int, progress):
+        chor = plan.choreography
+        if chor is None:
+            raise InputError("the plan has no routes: run `smores plan` (routes are on by default) or "
+                             "`smores route` first", field="routes", expected="a routed plan")
+        self.plan, self.fleet, self.log, self.max_time, self.retries = plan, fleet, log, max_time, retries
+        self.progress = progress
+        self.kin = chor.kinematics
+        self.routes = {e: np.asarray(r, dtype=float) for e, r in chor.routes.items()}
+        self.actions = {a.module: a for g in plan.groups for a in g.actions}
+        self.sched = {s.module: s for s in chor.schedule}
+        self.records = {m: ActionRecord(m, self.actions[m].to, self.sched[m].helper) for m in self.actions}
+        root = plan.assignment.root_module
+        sides = {m for m, a in self.actions.items() if a.to == root and a.to_face.is_side}
+        self.deps = {m: ({a.to} - {root}) | (sides if a.to == root and not a.to_face.is_side else set())
+                     for m, a in self.actions.items()}
+        self.helper_of = {m: s.helper for m, s in self.sched.items() if s.helper is not None}
+        self.docked: set = {root}
+        self.structure: set = {root}
+        self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
+        self.failed: str | None = None
+        self.tau = 0.0
+        # at equal times (the plan makes a dependency's dock end when its dependent's approach begins)
+        # docks are confirmed before gates are looked at
+        self.steps = sorted(self._checkpoints(), key=lambda s: (round(s.tau, 6), s.order, id_key(s.who)))
+        self.next_step = 0
+
+    # -- the plan's checkpoints -----------------------------------------------------------------------
+    def _checkpoints(self):
+        kin = self.kin
+        approach_time = kin.cell / kin.approach_speed
+        for m, s in self.sched.items():
+            yield _Step(s.start, 2, "start", m, m)
+            if s.helper is None:
+                yield _Step(s.approach, 3, "gate", m, m)
+                yield _Step(s.approach, 4, "align", m, m)
+                yield _Step(s.approach, 5, "energise", m, m)
+                yield _Step(s.docked, 0, "confirm", m, m)
+            else:
+                h = s.helper
+                h_approach = s.pickup - kin.dock_time - approach_time
+                yield _Step(h_approach, 4, "align", m, m)
+                yield _Step(h_approach, 4, "align-helper", h, m)
+                yield _Step(h_approach, 5, "energise-helper", h, m)
+                yield _Step(s.pickup, 0, "confirm-pickup", h, m)
+                yield _Step(s.approach, 3, "gate", m, m)
+                yield _Step(s.approach, 5, "energise", m, m)
+                yield _Step(s.docked, 0, "confirm", m, m)
+                yield _Step(s.release, 1, "release", h, m)
+
+    def _goal(self, who, m):
+        """The pose ``who`` aligns to for action ``m``: the module's target; a helper's end of approach."""
+        s = self.sched[m]
+        if who == m:
+            return self.routes[m][-1, 1:4]
+        r = reference(self.routes[who], s.pickup - self.kin.dock_time)
+        return np.array([r.x, r.y, r.theta])
+
+    def _axis(self, who, m):
+        return "x" if who == m and self.actions[m].face.is_side else "y"
+
+    def _event(self, kind, who, message, level=2):
+        if self.log is not None:
+            self.log.event(self.fleet.time(), kind, message, module=who, level=level)
+
+    def _reach(self, step, poses):
+        """Run a checkpoint; True when it is done (a manoeuvre it starts then holds the clock), False to
+        look again next tick (a gate)."""
+        kind, who, m = step.kind, step.who, step.action
+        a, rec = self.actions[m], self.records[m]
+        if kind == "start":
+            rec.start = self.fleet.time()
+            self._event("start", m, f"start: module {m} to {a.to} ({a.face.value}-{a.to_face.value})")
+            return True
+        if kind == "gate":
+            return self.deps[m] <= self.docked
+        if kind in ("align", "align-helper"):
+            self.busy[who] = {"mode": "align", "m": m, "since": self.fleet.time(), "axis": self._axis(who, m),
+                              "goal": self._goal(who, m), "ok": 0}
+            return True
+        if kind == "energise":
+            self.fleet.set_connector(m, a.face, True)
+            return True
+        if kind == "energise-helper":
+            self.fleet.set_connector(who, Face.TOP, True)
+            return True
+        if kind == "confirm-pickup":
+            return self._confirm(who, m, connection_key(who, Face.TOP, m, a.face.opposite), "pickup")
+        if kind == "confirm":
+            return self._confirm(m, m, connection_key(m, a.face, a.to, a.to_face), "docked")
+        if kind == "release":
+            self.fleet.set_connector(who, Face.TOP, False)
+            self._event("release", who, f"release: helper {who} lets go of module {m}")
+            return True
+        raise AssertionError(kind)  # pragma: no cover
+
+    def _confirm(self, who, m, key, what):
+        if key in self.fleet.connections():
+            self._connected(who, m, what)
+            return True
+        self.busy[who] = {"mode": "wait", "m": m, "since": self.fleet.time(), "key": key, "what": what,
+                          "goal": self._goal(who, m)}
+        return True
+
+    def _connected(self, who, m, what):
+        rec = self.records[m]
+        if what == "docked":
+            rec.docked, rec.outcome = self.fleet.time(), "docked"
+            self.docked.add(m)
+            self.structure.add(m)
+            a = self.actions[m]
+            self._event("docked", m, f"docked: module {m} to {a.to} ({a.face.value}-{a.to_face.value})")
+            if self.progress is not None:
+                self.progress(len(self.docked) - 1, len(self.actions))
+        else:
+            self._event("pickup", who, f"pickup: helper {who} holds module {m}")
+
+    # -- local manoeuvres while the clock is held -------------------------------------------------------
+    def _local(self, who, st, pose):
+        """Body velocities of a busy entity; ends its manoeuvre when done."""
+        kin, now = self.kin, self.fleet.time()
+        m = st["m"]
+        if st["mode"] == "align":
+            done, xp, yp, thp = aligned(pose, st["goal"], st["axis"], tol_offset=0.003, tol_heading=0.02)
+            if self.log is not None:
+                self.log.alignment(now, who, xp, yp, thp, st["axis"])
+            st["ok"] = st["ok"] + 1 if done else 0
+            off = yp if st["axis"] == "y" else xp
+            if st["ok"] >= 3 or (now - st["since"] > ALIGN_TIMEOUT and abs(off) <= 0.006):
+                # aligned (or, after the timeout, inside the 7 mm area of acceptance: good enough)
+                if who == m:
+                    self.records[m].aligned = now
+                self._event("aligned", who, f"aligned: {who} for module {m} (x'={xp:.4f} m, y'={yp:.4f} m, "
+                                            f"theta'={thp:.4f} rad)")
+                if st.get("then") == "again":
+                    st.update(mode="again", since=now)
+                else:
+                    del self.busy[who]
+                return 0.0, 0.0
+            if now - st["since"] > ALIGN_TIMEOUT:
+                return self._retry(who, m, "not aligned")
+            v, om = adjust(pose, st["goal"], st["axis"])
+            return clip(v, om, kin.approach_speed, kin.turn_rate)
+        if st["mode"] == "wait":
+            if st["key"] in self.fleet.connections():
+                self._connected(who, m, st["what"])
+                del self.busy[who]
+                return 0.0, 0.0
+            if now - st["since"] > CONFIRM_WAIT:
+                return self._retry(who, m, f"no {st['what']} connection")
+            return self._approach_ref(who, st, pose, push=True)
+        if st["mode"] == "back":
+            ref = st["stage"]
+            dist = math.hypot(pose[0] - ref[0], pose[1] - ref[1])
+            if dist < 0.003 or now - st["since"] > 6.0:
+                st.update(mode="align", since=now, ok=0)
+                return 0.0, 0.0
+            return clip(*track(pose, Reference(ref[0], ref[1], ref[2], 0.0, 0.0)), kin.approach_speed, kin.turn_rate)
+        if st["mode"] == "again":
+            if st["key"] in self.fleet.connections():
+                self._connected(who, m, st["what"])
+                del self.busy[who]
+                return 0.0, 0.0
+            if now - st["since"] > kin.cell / kin.approach_speed + kin.dock_time + CONFIRM_WAIT:
+                return self._retry(who, m, f"no {st['what']} connection")
+            return self._approach_ref(who, st, pose)
+        raise AssertionError(st["mode"])  # pragma: no cover
+
+    def _approach_ref(self, who, st, pose, push=False):
+        """Keep pressing along the approach direction with the heading held (a slow push onto the face)."""
+        kin = self.kin
+        goal = st["goal"]
+        if st["mode"] == "again":
+            stage = st["stage"]
+            frac = min(1.0, (self.fleet.time() - st["since"]) * kin.approach_speed / max(kin.cell, 1e-9))
+            x = stage[0] + frac * (goal[0] - stage[0])
+            y = stage[1] + frac * (goal[1] - stage[1])
+            ref = Reference(x, y, goal[2], kin.approach_speed if frac < 1 else 0.0, 0.0)
+        else:
+            ref = Reference(goal[0], goal[1], goal[2], 0.0, 0.0)
+        v, om = track(pose, ref)
+        if push:
+            v = max(v, 0.2 * kin.approach_speed)  # lean on the face: the connectors snap within 4 mm
+        return clip(v, om, kin.approach_speed, kin.turn_rate)
+
+    def _retry(self, who, m, why):
+        rec = self.records[m]
+        rec.retries += 1
+        if rec.retries > self.retries:
+            rec.outcome = "failed"
+            self.failed = f"action {m} -> {self.actions[m].to} failed: {why} after {self.retries} retries"
+            self._event("failure", who, f"failure: module {m}: {why} after {self.retries} retries", level=4)
+            self.busy.pop(who, None)
+            return 0.0, 0.0
+        self._event("retry", who, f"retry {rec.retries}: {who} for module {m}: {why}", level=3)
+        s = self.sched[m]
+        a = self.actions[m]
+        helper = who != m
+        t_stage = s.pickup - self.kin.dock_time - self.kin.cell / self.kin.approach_speed if helper else s.approach
+        r = reference(self.routes[who], t_stage)
+        stage = np.array([r.x, r.y, r.theta])
+        key = connection_key(who, Face.TOP, m, a.face.opposite) if helper else \
+            connection_key(m, a.face, a.to, a.to_face)
+        self.busy[who] = {"mode": "back", "m": m, "since": self.fleet.time(), "stage": stage,
+                          "goal": self._goal(who, m), "axis": self._axis(who, m), "ok": 0, "key": key,
+                          "what": "pickup" if helper else "docked", "then": "again"}
+        return 0.0, 0.0
+
+    # -- the loop -----------------------------------------------------------------------------------------
+    def run(self) -> Outcome:
+        fleet, dt = self.fleet, 1.0 / CONTROL_HZ
+        ids = sorted(fleet.ids(), key=id_key)
+        t_wall = wallclock.perf_counter()
+        next_pose_log = next_scene_log = 0.0
+        interrupted = False
+        try:
+            while True:
+                now = fleet.time()
+                poses = {e: (s.x, s.y, s.theta) for e, s in fleet.mocap().items()}
+                if self.log is not None and now >= next_pose_log - 1e-9:
+                    for e in ids:
+                        if e in poses:
+                            self.log.pose(now, e, *poses[e])
+                    self.log.transforms(now, poses)
+                    next_pose_log = now + 1.0 / POSE_LOG_HZ
+                if self.log is not None and now >= next_scene_log - 1e-9:
+                    self.log.scene(now, poses, docked=set(self.structure))
+                    next_scene_log = now + 1.0 / SCENE_LOG_HZ
+                if self.failed is not None or self._finished():
+                    break
+                if now > self.max_time:
+                    self.failed = f"the run did not finish within --max-time {self.max_time:g} s"
+                    self._event("failure", None, "failure: " + self.failed, level=4)
+                    break
+                self._advance(poses)
+                for e in ids:
+                    v, om = self._command(e, poses.get(e))
+                    fleet.drive(e, v, om)
+                    if self.log is not None:
+                        w = wheel_speeds(v, om)
+                        self.log.command(now, e, v, om, w.left, w.right)
+                fleet.step(dt)
+        except KeyboardInterrupt:
+            interrupted = True
+            self.failed = "interrupted (Ctrl-C)"
+            self._event("failure", None, "failure: interrupted", level=4)
+        finally:
+            fleet.stop()
+        return self._outcome(wallclock.perf_counter() - t_wall, interrupted)
+
+    def _finished(self) -> bool:
+        return len(self.docked) - 1 == len(self.actions) and self.next_step >= len(self.steps) and not self.busy
+
+    def _advance(self, poses):
+        """Move the plan clock one control period unless a checkpoint holds it."""
+        if self.busy:
+            return
+        while self.next_step < len(self.steps) and round(self.steps[self.next_step].tau, 6) <= round(self.tau, 6):
+            if not self._reach(self.steps[self.next_step], poses):
+                return
+            self.next_step += 1
+            if self.busy:
+                return
+        target = self.tau + 1.0 / CONTROL_HZ
+        if self.next_step < len(self.steps):
+            target = min(target, self.steps[self.next_step].tau)
+        self.tau = target
+
+    def _command(self, e, pose):
+        if pose is None or e in self.structure:
+            return 0.0, 0.0
+        st = self.busy.get(e)
+        if st is not None:
+            return self._local(e, st, pose)
+        if e in self.busy or self.failed is not None:
+            return 0.0, 0.0
+        v, om = track(pose, reference(self.routes[e], self.tau)) if e in self.routes else (0.0, 0.0)
+        return clip(v, om, self.kin.speed, self.kin.turn_rate)
+
+    def _outcome(self, wall, interrupted) -> Outcome:
+        held = self.fleet.connections()
+        want = {connection_key(a.module, a.face, a.to, a.to_face) for a in self.actions.values()}
+        done = all(r.outcome == "docked" for r in self.records.values())
+        success = self.failed is None and done and held == want
+        message = self.failed or ("" if success else "the connections held at the end differ from the target's")
+        docked = [r.docked for r in self.records.values() if r.docked is not None]
+        return Outcome(
+            success=success,
+            makespan=max(docked) if done and docked else None,
+            connections=[{"a": a, "face_a": fa.value, "b": b, "face_b": fb.value}
+                         for a, fa, b, fb in sorted(held, key=lambda c: (id_key(c[0]), c[1].value, id_key(c[2])))],
+            actions=[self.records[m] for g in self.plan.groups for m in (x.module for x in g.actions)],
+            sim_time=self.fleet.time(), wall_time=wall, message=message, interrupted=interrupted,
+            final_poses={e: (s.x, s.y, s.theta) for e, s in self.fleet.mocap().items()})
+
+
+def execute(plan: Plan, fleet, log=None, max_time: float | None = None, retries: int = RETRIES,
+            progress=None) -> Outcome:
+    """Run a routed plan on ``fleet`` (Sec. 5.3) and report what happened.
+
+    Parameters
+    ----------
+    plan : Plan
+        A plan with its choreography (routes and schedule).
+    fleet : Fleet
+        The world: a simulation or the hardware link.
+    log : RunLog, optional
+        Where poses, commands, alignment and events go.
+    max_time : float, optional
+        Seconds of fleet time after which the run stops as failed (default:
+        3 x the planned makespan + 120 s).
+    retries : int
+        Back-off, re-align and approach attempts per dock before it fails.
+    progress : callable, optional
+        ``progress(docked, total)`` after each dock.
+
+    Returns
+    -------
+    Outcome
+    """
+    if max_time is None:
+        chor = plan.choreography
+        max_time = 3.0 * (chor.makespan if chor is not None else 0.0) + 120.0
+    return _Runner(plan, fleet, log, max_time, retries, progress).run()

@@ -1,0 +1,79 @@
+"""Route following and pose adjustment (Sec. 5.3) in closed loop on exact differential-drive kinematics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from smores_cli.control import adjust, aligned, reference, track
+
+
+def _drive(pose, v, om, dt):
+    x, y, th = pose
+    return (x + v * math.cos(th) * dt, y + v * math.sin(th) * dt, th + om * dt)
+
+
+def test_reference_interpolates_positions_and_signed_speeds():
+    rows = np.array([[0.0, 0.0, 0.0, 0.0], [2.0, 0.1, 0.0, 0.0], [4.0, 0.1, 0.0, math.pi / 2],
+                     [6.0, 0.1, 0.1, math.pi / 2]])
+    r = reference(rows, 1.0)
+    assert (r.x, r.y, r.v, r.omega) == pytest.approx((0.05, 0.0, 0.05, 0.0))
+    assert reference(rows, 3.0).omega == pytest.approx(math.pi / 4)
+    r = reference(rows, -1.0)
+    assert (r.x, r.v) == (0.0, 0.0)
+    assert reference(rows, 5.0).v == pytest.approx(0.05)
+    r = reference(rows, 9.0)
+    assert (r.x, r.y, r.theta, r.v) == (0.1, 0.1, math.pi / 2, 0.0)
+
+
+def test_reversing_along_a_route_is_followed():
+    # drive forwards 10 cm, then back 10 cm with the heading held: the end is the start
+    rows = np.array([[0.0, 0.0, 0.0, 0.0], [2.0, 0.1, 0.0, 0.0], [4.0, 0.0, 0.0, 0.0]])
+    pose, dt = (0.003, -0.004, 0.05), 0.025
+    for k in range(int(5.0 / dt)):
+        v, om = track(pose, reference(rows, k * dt))
+        pose = _drive(pose, v, om, dt)
+    assert math.hypot(pose[0], pose[1]) < 1e-3 and abs(pose[2]) < 0.01
+
+
+def test_tracking_removes_an_initial_error_on_a_straight_leg():
+    rows = np.array([[0.0, 0.0, 0.0, 0.0], [8.0, 0.4, 0.0, 0.0]])
+    pose, dt = (-0.01, 0.008, -0.1), 0.025
+    errors = []
+    for k in range(int(8.0 / dt)):
+        ref = reference(rows, k * dt)
+        errors.append(math.hypot(ref.x - pose[0], ref.y - pose[1]))
+        v, om = track(pose, ref)
+        pose = _drive(pose, v, om, dt)
+    assert errors[0] > 0.012 and max(errors[-40:]) < 1e-3
+
+
+def test_eq6_drives_y_and_theta_to_zero_at_their_rates():
+    # Eq. 5-6 with K = diag(2, 1): y' decays like exp(-2 t), theta' like exp(-t)
+    goal = (0.5, 0.2, 0.3)
+    c, s = math.cos(goal[2]), math.sin(goal[2])
+    yp0, thp0 = 0.006, 0.4
+    pose = (goal[0] - s * yp0 - 0.1 * c, goal[1] + c * yp0 - 0.1 * s, goal[2] + thp0)
+    dt, t_end = 0.001, 1.0
+    for _ in range(int(t_end / dt)):
+        v, om = adjust(pose, goal, "y")
+        pose = _drive(pose, v, om, dt)
+    done, xp, yp, thp = aligned(pose, goal, "y", tol_offset=1e-3, tol_heading=0.2)
+    assert yp == pytest.approx(yp0 * math.exp(-2 * t_end), rel=0.02)
+    assert thp == pytest.approx(thp0 * math.exp(-t_end), rel=0.02)
+    assert done
+
+
+def test_the_left_right_counterpart_aligns_x_and_theta():
+    goal = (0.0, 0.0, 0.0)
+    pose = (0.008, 0.1, -0.3)
+    for _ in range(4000):
+        v, om = adjust(pose, goal, "x")
+        pose = _drive(pose, v, om, 0.001)
+    done, xp, _, thp = aligned(pose, goal, "x", tol_offset=5e-4, tol_heading=0.02)
+    assert done and abs(xp) < 5e-4 and abs(thp) < 0.02
+
+
+def test_adjust_rejects_an_unknown_axis():
+    with pytest.raises(ValueError):
+        adjust((0, 0, 0), (0, 0, 0), "z")

@@ -1,0 +1,114 @@
+"""The plan executive against the ideal fleet: docks happen, in order, on target; failures end, never hang."""
+
+import math
+
+import pytest
+
+from smores_cli.errors import InputError
+from smores_cli.executive import execute
+from smores_cli.fleet import connection_key
+from smores_cli.generation import random_floor, random_topology
+from smores_cli.geometry import Face
+from smores_cli.ideal_fleet import IdealFleet
+from smores_cli.planning import plan
+
+from .conftest import TASKS, load_task
+
+
+def _fleet(p, **kw):
+    a = p.assignment
+    poses = {m: tuple(a.floor.modules.pose(m)) for m in a.floor.modules.ids}
+    poses.update({h: tuple(a.floor.helpers.pose(h)) for h in a.floor.helpers.ids})
+    return IdealFleet(poses, helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width, **kw)
+
+
+def _targets(p):
+    return {m: p.assignment.targets.pose(m) for m in p.assignment.targets.ids}
+
+
+def _assert_assembled(p, outcome, fleet, tol=0.004):
+    assert outcome.success, outcome.message
+    want = {connection_key(a.module, a.face, a.to, a.to_face) for g in p.groups for a in g.actions}
+    assert fleet.connections() == want
+    truth = fleet.true_poses()
+    for m, t in _targets(p).items():
+        assert math.dist(truth[m][:2], t[:2]) < tol, m
+        assert abs((truth[m][2] - t[2] + math.pi) % (2 * math.pi) - math.pi) < 0.03, m
+    docked = {r.module: r.docked for r in outcome.actions}
+    root = p.assignment.root_module
+    for r in outcome.actions:  # children dock after their parents
+        assert r.to == root or docked[r.to] <= r.docked
+
+
+@pytest.fixture(scope="module")
+def routed():
+    return {name: plan(*load_task(name), routes=True) for name in TASKS}
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_paper_tasks_assemble_on_target(routed, name):
+    p = routed[name]
+    fleet = _fleet(p)
+    outcome = execute(p, fleet)
+    _assert_assembled(p, outcome, fleet)
+    # closed loop on ideal hardware costs little over the plan
+    assert outcome.makespan == pytest.approx(p.choreography.makespan, abs=3.0)
+    assert all(r.retries == 0 and r.aligned is not None for r in outcome.actions)
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_paper_tasks_assemble_with_motion_capture_noise(routed, name):
+    p = routed[name]
+    fleet = _fleet(p, seed=3, pose_noise=0.002, heading_noise=0.01)
+    _assert_assembled(p, execute(p, fleet), fleet, tol=0.008)
+
+
+def test_a_random_tree_with_helpers_assembles():
+    p = plan(random_topology(20, 4), random_floor(20, 4, helpers=2), routes=True)
+    assert any(s.helper is not None for s in p.choreography.schedule)
+    fleet = _fleet(p, seed=1, pose_noise=0.001, heading_noise=0.005)
+    _assert_assembled(p, execute(p, fleet), fleet, tol=0.008)
+
+
+def test_runs_are_deterministic_for_a_seed(routed):
+    p = routed["rc-car"]
+    runs = [execute(p, _fleet(p, seed=7, pose_noise=0.002, heading_noise=0.01)) for _ in range(2)]
+    assert [vars(r) for r in runs[0].actions] == [vars(r) for r in runs[1].actions]
+    assert runs[0].final_poses == runs[1].final_poses
+
+
+class _DeadFace(IdealFleet):
+    """One module's docking face never snaps."""
+
+    def __init__(self, *args, dead, **kw):
+        super().__init__(*args, **kw)
+        self.dead = dead
+
+    def set_connector(self, module, face, on):
+        if (module, Face(face)) != self.dead:
+            super().set_connector(module, face, on)
+
+
+def test_a_dock_that_never_happens_is_retried_then_reported_failed(routed):
+    p = routed["mobile-manipulator"]
+    a = p.groups[-1].actions[0]
+    base = _fleet(p)
+    fleet = _DeadFace(base.true_poses(), module_width=base.width, dead=(a.module, a.face))
+    outcome = execute(p, fleet, max_time=400)
+    assert not outcome.success and "failed" in outcome.message and str(a.module) in outcome.message
+    rec = next(r for r in outcome.actions if r.module == a.module)
+    assert rec.outcome == "failed" and rec.retries == 4  # three retries, then the fourth miss fails it
+    assert fleet.time() < 400  # it ends when the action fails, not at the time limit
+    assert all(r.outcome == "docked" for r in outcome.actions if r.module != a.module)
+
+
+def test_an_impossible_run_ends_at_the_time_limit(routed):
+    p = routed["mobile-manipulator"]
+    fleet = _fleet(p)
+    outcome = execute(p, fleet, max_time=20.0)
+    assert not outcome.success and "max-time" in outcome.message and fleet.time() <= 20.0 + 0.1
+
+
+def test_a_plan_without_routes_is_refused():
+    with pytest.raises(InputError, match="no routes"):
+        execute(plan(*load_task("rc-car")), IdealFleet({}))
