@@ -1,0 +1,453 @@
+"""Run logs: RunLog writes an MCAP file Foxglove reads; read_run reads it back."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from smores_cli.errors import InputError
+from smores_cli.io.runlog import RunLog, read_run
+
+ROOT = Path(__file__).resolve().parents[1]
+FOXGLOVE_DIR = ROOT.parent / "shared" / "foxglove-schemas"
+SMORES_SCHEMAS = {"smores.ModuleCommand": ROOT / "schemas" / "smores.ModuleCommand.schema.json",
+                  "smores.Alignment": ROOT / "schemas" / "smores.Alignment.schema.json"}
+FOXGLOVE_TOPIC_SCHEMAS = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate",
+                          "/events": "foxglove.Log"}
+
+MODULES = (1, 2, 3)
+HELPER = "H0"
+RATE = 10  # Hz
+DURATION = 5.0  # s
+
+
+def _pose(module, t: float) -> tuple:
+    """A smooth made-up path per id (m, m, rad); headings cross +-pi to exercise wrapping."""
+    k = {1: 0, 2: 1, 3: 2, HELPER: 3}[module]
+    return 0.3 * k + 0.1 * t, 0.2 * math.sin(t + k), -3.0 + 1.3 * t + 0.2 * k
+
+
+def write_synthetic(path, modules=MODULES, helpers=(HELPER,), duration=DURATION, rate=RATE,
+                    report=True) -> dict:
+    """Write a small run (modules + helper, poses at ``rate`` Hz); returns what was written."""
+    ids = list(modules) + list(helpers)
+    n = int(round(duration * rate))
+    written = {"poses": {m: [] for m in ids}, "commands": {}, "alignment": {}, "events": [], "count": {}}
+
+    def count(topic):
+        written["count"][topic] = written["count"].get(topic, 0) + 1
+
+    with RunLog(path, list(modules), module_width=0.08, helpers=helpers) as log:
+        for i in range(n):
+            t = i / rate
+            poses = {m: _pose(m, t) for m in ids}
+            for m, (x, y, th) in poses.items():
+                log.pose(t, m, x, y, th)
+                written["poses"][m].append((t, x, y, th))
+                count(f"/modules/{m}/pose")
+            if i % 5 == 0:
+                log.transforms(t, poses)
+                count("/tf")
+                log.scene(t, poses, docked={1} if t > 3 else set())
+                count("/scene")
+        for i, m in enumerate(modules):
+            for j in range(4):
+                t = 0.5 + j * 0.25
+                row = (0.05 * (i + 1), 0.1 * j, 1.5 - j, 2.0 + j)
+                log.command(t, m, *row)
+                written["commands"].setdefault(m, []).append((t, *row))
+                count(f"/modules/{m}/cmd")
+        for m, axis in ((2, "y"), (3, "x")):
+            for j in range(20):
+                t = 3.0 + j * 0.05
+                x, y, th = 0.1 * math.exp(-j / 5), -0.04 * math.exp(-j / 4), 0.3 * math.exp(-j / 3)
+                log.alignment(t, m, x, y, th, axis)
+                written["alignment"].setdefault(m, []).append((t, x, y, th))
+                count(f"/modules/{m}/alignment")
+        events = [(0.0, "start", "", 1, 2), (0.0, "start", "", 2, 2), (0.1, "start", "", 3, 2),
+                  (3.0, "aligned", "y' = 0.001 m", 1, 2), (3.5, "docked", "to 8 (TOP-BOTTOM)", 1, 2),
+                  (3.9, "aligned", "", 2, 2), (4.4, "docked", "to 1 (LEFT-RIGHT) with H0", 2, 2),
+                  (4.2, "failure", "lost the connector", 3, 4), (4.9, "finished", "2 of 3 docked", None, 2),
+                  (4.85, "retry", "retry 1: H0 for module 3", HELPER, 3)]
+        for t, kind, message, module, level in events:
+            log.event(t, kind, message, module=module, level=level)
+            written["events"].append({"t": t, "level": level, "kind": kind, "module": module, "message": message})
+            count("/events")
+        plan = {"format": "smores.plan/1", "name": "synthetic", "module_width": 0.08}
+        log.attach("plan.json", plan)
+        written["plan"] = plan
+        if report:
+            doc = {"name": "synthetic", "actions": [
+                {"module": 1, "to": 8, "helper": None, "start": 0.0, "aligned": 3.0, "docked": 3.5,
+                 "outcome": "docked", "retries": 0},
+                {"module": 2, "to": 1, "helper": HELPER if helpers else None, "start": 0.0, "aligned": 3.9,
+                 "docked": 4.4, "outcome": "docked", "retries": 1},
+                {"module": 3, "to": 1, "helper": None, "start": 0.1, "aligned": None, "docked": None,
+                 "outcome": "failed", "retries": 2}]}
+            log.attach("report.json", doc)
+            written["report"] = doc
+        log.metadata("sim", {"dt": 0.001, "engine": "pybullet"})
+    return written
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    path = tmp_path_factory.mktemp("run") / "run.mcap"
+    return path, write_synthetic(path)
+
+
+def _wrap(a):
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def _messages(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = [(s, c, json.loads(m.data), m) for s, c, m in reader.iter_messages()]
+    return summary, messages
+
+
+def _validator(schema: dict):
+    cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+    cls.check_schema(schema)
+    return cls(schema)
+
+
+# --------------------------------------------------------------------------- read_run round trip
+
+def test_poses_round_trip_with_times_and_id_types(synthetic):
+    path, w = synthetic
+    run = read_run(path)
+    assert list(run.poses) == [1, 2, 3, HELPER]  # ints stay ints, id order, helper last
+    assert run.ids == (1, 2, 3, HELPER)
+    assert run.helpers == frozenset({HELPER})
+    assert run.module_width == pytest.approx(0.08)
+    for m, rows in w["poses"].items():
+        expected = np.array(rows)
+        got = run.poses[m]
+        assert got.shape == (int(DURATION * RATE), 4)
+        np.testing.assert_allclose(got[:, 0], expected[:, 0], atol=1e-9)
+        np.testing.assert_allclose(got[:, 1:3], expected[:, 1:3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(_wrap(got[:, 3] - expected[:, 3]), 0.0, atol=1e-9)
+        assert np.all(np.abs(got[:, 3]) <= math.pi)
+
+
+def test_commands_and_alignment_round_trip(synthetic):
+    path, w = synthetic
+    run = read_run(path)
+    assert set(run.commands) == set(MODULES)
+    for m, rows in w["commands"].items():
+        np.testing.assert_allclose(run.commands[m], np.array(rows), atol=1e-9)
+    assert set(run.alignment) == {2, 3}
+    assert run.alignment_axis == {2: "y", 3: "x"}
+    for m, rows in w["alignment"].items():
+        np.testing.assert_allclose(run.alignment[m], np.array(rows), atol=1e-9)
+
+
+def test_events_round_trip_kind_module_message(synthetic):
+    path, w = synthetic
+    run = read_run(path)
+    expected = sorted(w["events"], key=lambda e: e["t"])
+    assert [(e["kind"], e["module"], e["message"], e["level"]) for e in run.events] == \
+        [(e["kind"], e["module"], e["message"], e["level"]) for e in expected]
+    assert [e["t"] for e in run.events] == pytest.approx([e["t"] for e in expected])
+    assert all(type(e["module"]) is type(x["module"]) for e, x in zip(run.events, expected))
+
+
+def test_attachments_metadata_and_topics(synthetic):
+    path, w = synthetic
+    run = read_run(path)
+    assert run.attachments == {"plan.json": w["plan"], "report.json": w["report"]}
+    assert run.metadata["sim"] == {"dt": "0.001", "engine": "pybullet"}
+    assert "smores.run" in run.metadata
+    assert run.topics["/modules/1/pose"] == "foxglove.PoseInFrame"
+    assert run.topics["/modules/H0/pose"] == "foxglove.PoseInFrame"
+    assert run.topics["/modules/2/cmd"] == "smores.ModuleCommand"
+    assert run.topics["/modules/3/alignment"] == "smores.Alignment"
+    assert {run.topics[t] for t in FOXGLOVE_TOPIC_SCHEMAS} == set(FOXGLOVE_TOPIC_SCHEMAS.values())
+
+
+def test_human_readable_event_lines(synthetic):
+    path, _ = synthetic
+    _, messages = _messages(path)
+    lines = [doc["message"] for _, c, doc, _ in messages if c.topic == "/events"]
+    assert "docked: module 1 to 8 (TOP-BOTTOM)" in lines
+    assert "start: module 2" in lines
+    assert "finished: 2 of 3 docked" in lines
+    assert "retry 1: H0 for module 3" in lines  # a message that starts with its kind is not prefixed again
+
+
+# --------------------------------------------------------------------------- what Foxglove sees
+
+def _foxglove_schema(name: str) -> dict:
+    if not FOXGLOVE_DIR.is_dir():
+        pytest.skip(f"Foxglove's schemas are not at {FOXGLOVE_DIR} (team material, not shipped)")
+    return json.loads((FOXGLOVE_DIR / f"{name.removeprefix('foxglove.')}.json").read_text())
+
+
+def _expected_schema(topic: str) -> str:
+    if topic in FOXGLOVE_TOPIC_SCHEMAS:
+        return FOXGLOVE_TOPIC_SCHEMAS[topic]
+    return {"pose": "foxglove.PoseInFrame", "cmd": "smores.ModuleCommand",
+            "alignment": "smores.Alignment"}[topic.rsplit("/", 1)[1]]
+
+
+def test_every_foxglove_message_validates_against_foxglove_schemas(synthetic):
+    path, _ = synthetic
+    validators = {n: _validator(_foxglove_schema(n)) for n in
+                  ("foxglove.PoseInFrame", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.Log")}
+    _, messages = _messages(path)
+    checked = 0
+    for schema, channel, doc, _ in messages:
+        assert schema.encoding == "jsonschema"
+        assert channel.message_encoding == "json"
+        assert schema.name == _expected_schema(channel.topic)
+        if schema.name.startswith("foxglove."):
+            validators[schema.name].validate(doc)
+            checked += 1
+    assert checked > 200
+
+
+def test_embedded_foxglove_schemas_accept_the_messages_and_keep_foxglove_titles(synthetic):
+    path, _ = synthetic
+    summary, messages = _messages(path)
+    embedded = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+    assert set(embedded) == {"foxglove.PoseInFrame", "foxglove.FrameTransforms", "foxglove.SceneUpdate",
+                             "foxglove.Log", "smores.ModuleCommand", "smores.Alignment"}
+    validators = {name: _validator(doc) for name, doc in embedded.items()}
+    for schema, _, doc, _ in messages:
+        validators[schema.name].validate(doc)
+    for name, doc in embedded.items():
+        assert doc["title"] == name
+        if FOXGLOVE_DIR.is_dir() and name.startswith("foxglove."):
+            theirs = _foxglove_schema(name)
+            assert set(doc["properties"]) >= set(theirs["properties"])
+            assert set(doc["required"]) == set(theirs["required"])
+
+
+def test_cmd_and_alignment_validate_against_smores_schemas(synthetic):
+    path, _ = synthetic
+    summary, messages = _messages(path)
+    files = {name: json.loads(p.read_text()) for name, p in SMORES_SCHEMAS.items()}
+    for name, doc in files.items():
+        assert doc["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+        assert doc["title"] == name
+    validators = {name: _validator(doc) for name, doc in files.items()}
+    embedded = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+    seen = set()
+    for schema, _, doc, _ in messages:
+        if schema.name in files:
+            validators[schema.name].validate(doc)
+            assert embedded[schema.name] == files[schema.name]
+            seen.add(schema.name)
+    assert seen == set(files)
+
+
+def test_poses_are_module_centres_with_heading_quaternions(synthetic):
+    path, w = synthetic
+    _, messages = _messages(path)
+    doc = next(d for _, c, d, m in messages if c.topic == "/modules/2/pose" and m.log_time == 1_500_000_000)
+    x, y, th = _pose(2, 1.5)
+    p = doc["pose"]
+    assert doc["frame_id"] == "world" and doc["timestamp"] == {"sec": 1, "nsec": 500_000_000}
+    assert (p["position"]["x"], p["position"]["y"], p["position"]["z"]) == pytest.approx((x, y, 0.04))
+    q = p["orientation"]
+    assert (q["x"], q["y"], q["z"], q["w"]) == pytest.approx((0, 0, math.sin(th / 2), math.cos(th / 2)))
+    tf = next(d for _, c, d, _ in messages if c.topic == "/tf")
+    assert {t["child_frame_id"] for t in tf["transforms"]} == {"module_1", "module_2", "module_3", "module_H0"}
+    assert {t["parent_frame_id"] for t in tf["transforms"]} == {"world"}
+
+
+def test_scene_colours_docked_free_and_helper_modules_apart(synthetic):
+    path, _ = synthetic
+    _, messages = _messages(path)
+    last = [d for _, c, d, _ in messages if c.topic == "/scene"][-1]
+    entities = {e["id"]: e for e in last["entities"]}
+    assert set(entities) == {"module_1", "module_2", "module_3", "module_H0"}
+    color = {k: tuple(e["cubes"][0]["color"].values()) for k, e in entities.items()}
+    assert color["module_2"] == color["module_3"]  # both free
+    assert len({color["module_1"], color["module_2"], color["module_H0"]}) == 3
+    for e in entities.values():
+        assert e["frame_id"] == "world" and e["frame_locked"] is False
+        assert e["lifetime"] == {"sec": 0, "nsec": 0}
+        assert e["cubes"][0]["size"] == {"x": 0.08, "y": 0.08, "z": 0.08}
+
+
+def test_summary_statistics_count_every_message(synthetic):
+    path, w = synthetic
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.chunk_indexes, "messages are indexed"
+    assert summary.statistics.message_count == sum(w["count"].values())
+    by_topic = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert by_topic == w["count"]
+    assert summary.statistics.attachment_count == 2
+    assert len(summary.attachment_indexes) == 2
+    assert summary.statistics.channel_count == len(w["count"])  # each channel registered once
+    assert summary.statistics.schema_count == 6  # each schema registered once
+    assert summary.statistics.message_start_time == 0
+    assert summary.statistics.message_end_time == int(round((DURATION - 1 / RATE) * 1e9))
+
+
+# --------------------------------------------------------------------------- atomic, interrupted
+
+def test_nothing_at_path_until_closed(tmp_path):
+    path = tmp_path / "run.mcap"
+    with RunLog(path, [1]) as log:
+        log.pose(0.0, 1, 0.0, 0.0, 0.0)
+        assert not path.exists()
+        assert len(list(tmp_path.iterdir())) == 1  # the temporary file, next to path
+    assert [p.name for p in tmp_path.iterdir()] == ["run.mcap"]
+    assert log.closed
+    log.close()  # idempotent
+
+
+@pytest.mark.parametrize("exc", [RuntimeError("simulation blew up"), KeyboardInterrupt()])
+def test_interrupted_run_still_leaves_a_readable_log(tmp_path, exc):
+    path = tmp_path / "sub" / "run.mcap"
+    with pytest.raises(type(exc)):
+        with RunLog(path, [1, "H0"], helpers=["H0"]) as log:
+            for i in range(30):
+                log.pose(i * 0.1, 1, 0.01 * i, 0.0, 0.0)
+            log.event(2.9, "failure", "interrupted", module=1, level=4)
+            raise exc
+    run = read_run(path)
+    assert run.poses[1].shape == (30, 4)
+    assert run.events[0]["kind"] == "failure"
+    assert [p.name for p in path.parent.iterdir()] == ["run.mcap"]
+
+
+def test_closed_log_refuses_writes(tmp_path):
+    log = RunLog(tmp_path / "run.mcap", [1])
+    log.close()
+    with pytest.raises(ValueError, match="closed"):
+        log.pose(0.0, 1, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("call", [
+    lambda log: log.pose(-1.0, 1, 0, 0, 0),
+    lambda log: log.pose(float("nan"), 1, 0, 0, 0),
+    lambda log: log.pose(0.0, 1, float("nan"), 0, 0),
+    lambda log: log.command(0.0, 1, float("inf"), 0, 0, 0),
+    lambda log: log.pose(0.0, "a/b", 0, 0, 0),
+    lambda log: log.pose(0.0, True, 0, 0, 0),
+    lambda log: log.pose(0.0, "1", 0, 0, 0),  # same topic as the int 1
+    lambda log: log.alignment(0.0, 1, 0, 0, 0, "z"),
+    lambda log: log.event(0.0, "two words", "x"),
+    lambda log: log.event(0.0, "docked", "x", level=9),
+    lambda log: log.metadata("smores.run", {}),
+])
+def test_bad_values_are_refused_and_the_log_survives(tmp_path, call):
+    path = tmp_path / "run.mcap"
+    with RunLog(path, [1]) as log:
+        with pytest.raises(ValueError):
+            call(log)
+        log.pose(0.0, 1, 0.0, 0.0, 0.0)
+    assert read_run(path).poses[1].shape == (1, 4)
+
+
+def test_numpy_values_and_ids_are_accepted(tmp_path):
+    path = tmp_path / "run.mcap"
+    with RunLog(path, [np.int64(4)]) as log:
+        log.pose(np.float64(0.5), np.int64(4), np.float32(0.25), np.float64(1.0), np.float32(0.0))
+        log.transforms(0.5, {np.int64(4): np.array([0.25, 1.0, 0.0])})
+    run = read_run(path)
+    assert list(run.poses) == [4] and type(run.ids[0]) is int
+    np.testing.assert_allclose(run.poses[4], [[0.5, 0.25, 1.0, 0.0]])
+
+
+def test_samples_come_back_in_time_order(tmp_path):
+    path = tmp_path / "run.mcap"
+    with RunLog(path, [1]) as log:
+        for t in (2.0, 0.0, 1.0):
+            log.pose(t, 1, t, 0.0, 0.0)
+            log.event(t, "tick", f"at {t}")
+    run = read_run(path)
+    np.testing.assert_allclose(run.poses[1][:, :2], [[0, 0], [1, 1], [2, 2]])
+    assert [e["message"] for e in run.events] == ["at 0.0", "at 1.0", "at 2.0"]
+
+
+# --------------------------------------------------------------------------- foreign logs
+
+def test_ids_and_events_from_a_log_without_smores_metadata(tmp_path):
+    """A plain MCAP with the same topics: digit ids become ints, event lines are parsed back."""
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        schema = writer.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        log_schema = writer.register_schema("foxglove.Log", "jsonschema", b"{}")
+        for topic in ("/modules/7/pose", "/modules/H1/pose", "/modules/007/pose"):
+            channel = writer.register_channel(topic, "json", schema)
+            doc = {"timestamp": {"sec": 1, "nsec": 0}, "frame_id": "world",
+                   "pose": {"position": {"x": 1.0, "y": 2.0, "z": 0.04},
+                            "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
+            writer.add_message(channel, log_time=10**9, data=json.dumps(doc).encode(), publish_time=10**9)
+        channel = writer.register_channel("/events", "json", log_schema)
+        for text in ("docked: module 7 to 8 (TOP-BOTTOM)", "hello world"):
+            doc = {"timestamp": {"sec": 2, "nsec": 0}, "level": 2, "message": text, "name": "x", "file": "",
+                   "line": 0}
+            writer.add_message(channel, log_time=2 * 10**9, data=json.dumps(doc).encode(), publish_time=2 * 10**9)
+        writer.finish()
+    run = read_run(path)
+    assert set(run.poses) == {7, "H1", "007"}
+    assert run.events[0] == {"t": 2.0, "level": 2, "kind": "docked", "module": 7, "message": "to 8 (TOP-BOTTOM)"}
+    assert run.events[1]["message"] == "hello world" and run.events[1]["module"] is None
+
+
+# --------------------------------------------------------------------------- bad files
+
+def test_missing_file_is_an_input_error(tmp_path):
+    path = tmp_path / "nope.mcap"
+    with pytest.raises(InputError, match="no such file") as err:
+        read_run(path)
+    assert err.value.file == str(path) and "nope.mcap" in str(err.value)
+
+
+def test_directory_is_an_input_error(tmp_path):
+    with pytest.raises(InputError, match="directory"):
+        read_run(tmp_path)
+
+
+@pytest.mark.parametrize("content", [b"", b"hello, not an mcap file\n", b'{"format": "smores.plan/1"}'])
+def test_not_mcap_is_an_input_error(tmp_path, content):
+    path = tmp_path / "plan.mcap"
+    path.write_bytes(content)
+    with pytest.raises(InputError, match="not an MCAP file") as err:
+        read_run(path)
+    assert err.value.file == str(path) and "plan.mcap" in str(err.value)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.1, 0.5, 0.9, 0.999])
+def test_truncated_mcap_is_an_input_error(synthetic, tmp_path, fraction):
+    source, _ = synthetic
+    data = source.read_bytes()
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(data[: max(8, int(len(data) * fraction))] if fraction else data[:-1])
+    with pytest.raises(InputError, match="truncated") as err:
+        read_run(path)
+    assert err.value.file == str(path)
+
+
+def test_damaged_mcap_never_leaks_an_mcap_exception(synthetic, tmp_path):
+    source, _ = synthetic
+    data = source.read_bytes()
+    path = tmp_path / "damaged.mcap"
+    rng = np.random.default_rng(7)
+    for offset in sorted(rng.integers(8, len(data) - 8, size=40)):
+        damaged = bytearray(data)
+        damaged[offset:offset + 4] = b"\xff\x00\x13\x37"
+        path.write_bytes(bytes(damaged))
+        try:
+            read_run(path)
+        except InputError as exc:
+            assert exc.file == str(path)
