@@ -39,11 +39,28 @@ import os
 import sys
 
 import numpy as np
-import pybullet as p
 
 from ..fleet import MocapSample, connection_key
 from ..geometry import Face
 from ..model import id_key
+
+
+
+def _import_pybullet():
+    """pybullet, imported with its C-level start-up banner kept off stderr (stderr carries one-line errors)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
+
+
+p = _import_pybullet()
 
 __all__ = [
     "PyBulletWorld",
