@@ -19,11 +19,16 @@ $(STAMP): pyproject.toml
 test: install
 	$(BIN)/pytest
 
+DEMO := out/mobile-manipulator
+
 demo: install
-	@mkdir -p out/mobile-manipulator
-	$(BIN)/smores plan examples/mobile-manipulator/topology.yaml examples/mobile-manipulator/poses.yaml -o out/mobile-manipulator/plan.json
-	@$(BIN)/smores summary out/mobile-manipulator/plan.json
-	@echo "plan written to out/mobile-manipulator/plan.json"
+	@mkdir -p $(DEMO)
+	$(BIN)/smores plan examples/mobile-manipulator/topology.yaml examples/mobile-manipulator/poses.yaml -o $(DEMO)/plan.json
+	@$(BIN)/smores summary $(DEMO)/plan.json
+	$(BIN)/smores simulate $(DEMO)/plan.json --log $(DEMO)/run.mcap --pose-noise 0.001 --heading-noise 0.005 -o $(DEMO)/report.json
+	@for k in paths alignment timeline; do $(BIN)/smores plot $(DEMO)/run.mcap --kind $$k -o $(DEMO)/$$k.png || exit 1; done
+	@$(BIN)/python -c 'import json, sys; r = json.load(open(sys.argv[1])); print("simulated: success", r["success"], "makespan", r["makespan"], "s, real-time factor", r["realtime_factor"])' $(DEMO)/report.json
+	@echo "plan, report, run log (Foxglove-readable MCAP) and plots in $(DEMO)/"
 
 examples: install
 	@for e in $(EXAMPLES); do \
@@ -36,6 +41,7 @@ bench: install
 	$(BIN)/python bench/bench_plan.py
 	$(BIN)/python bench/bench_solvers.py
 	$(BIN)/python bench/bench_routes.py
+	$(BIN)/python bench/bench_sim.py
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

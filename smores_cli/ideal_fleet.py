@@ -87,6 +87,7 @@ class IdealFleet:
         for a, fa, b, fb in connections:
             self.held[connection_key(a, fa, b, fb)] = None
         self.carry: dict = {}  # lifted module -> (helper, its pose in the helper's frame)
+        self._frozen = None
         self.rng = np.random.default_rng(seed)
         self.noise = (pose_noise, heading_noise)
         self.limits = (max_speed, max_turn_rate)
@@ -161,7 +162,10 @@ class IdealFleet:
         return e in self.helpers and any(h == e and self._in_structure(m) for m, (h, _) in self.carry.items())
 
     def _integrate(self, dt):
-        frozen = {e for e in self._ids if self._in_structure(e) or self._stuck(e)}
+        key = (len(self.held), tuple(self.held), tuple(self.carry))
+        if self._frozen is None or self._frozen[0] != key:  # connections change rarely: cache who cannot move
+            self._frozen = (key, {e for e in self._ids if self._in_structure(e) or self._stuck(e)})
+        frozen = self._frozen[1]
         for e in self._ids:
             if e in self.carry or e in frozen:
                 continue
@@ -180,16 +184,19 @@ class IdealFleet:
                 self.pose[m] = compose(self.pose[h], local[None, :])[0]
 
     def _snap(self):
-        for e, face in sorted(self.on, key=lambda k: (id_key(k[0]), k[1].value)):
+        used = self._used()
+        for e, face in sorted(self.on - used, key=lambda k: (id_key(k[0]), k[1].value)):  # faces still free
             for o in self._ids:
                 if o == e or math.dist(self.pose[e][:2], self.pose[o][:2]) > 1.5 * self.width:
                     continue
                 for of in Face:
                     key = connection_key(e, face, o, of)
-                    if key in self.held or any((x, fx) in self._used() for x, fx in ((e, face), (o, of))):
+                    used = self._used() if used is None else used
+                    if key in self.held or (e, face) in used or (o, of) in used:
                         continue
                     if mates(self.pose[e], face, self.pose[o], of, self.width):
                         self.held[key] = None
+                        used = None
                         if e in self.helpers and face == Face.TOP and not self._in_structure(o):
                             self.pose[o] = _mated(self.pose[e], face, of, self.width)  # lifted onto the helper
                             self.carry[o] = (e, relative(self.pose[e], self.pose[o][None, :])[0])
