@@ -16,7 +16,9 @@ from smores_cli.errors import InputError
 from smores_cli.io.runlog import RunLog, read_run
 
 ROOT = Path(__file__).resolve().parents[1]
-FOXGLOVE_DIR = ROOT.parent / "shared" / "foxglove-schemas"
+FOXGLOVE_DIR = next((d for d in (ROOT.parent / "shared" / "foxglove-schemas",
+                                  Path("/work/shared/foxglove-schemas")) if d.is_dir()),
+                    ROOT.parent / "shared" / "foxglove-schemas")  # team material beside the clone, or the team's
 SMORES_SCHEMAS = {"smores.ModuleCommand": ROOT / "schemas" / "smores.ModuleCommand.schema.json",
                   "smores.Alignment": ROOT / "schemas" / "smores.Alignment.schema.json"}
 FOXGLOVE_TOPIC_SCHEMAS = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate",
