@@ -27,7 +27,7 @@ import numpy as np
 
 from .geometry import relative, wrap_angle
 
-__all__ = ["Reference", "reference", "track", "adjust", "aligned", "clip"]
+__all__ = ["Reference", "reference", "track", "adjust", "adjust_clear", "aligned", "clip"]
 
 K_ADJUST = (2.0, 1.0)  # Eq. 6: K = diag(2, 1) (1/s)
 _SIN_FLOOR = 0.05  # |sin theta'| used below this in Eq. 6's inverse (the law is singular at theta' = 0)
@@ -106,6 +106,32 @@ def adjust(pose, goal, axis: str, gains=K_ADJUST) -> tuple:
     if axis == "x":
         return -k1 * xp / max(math.cos(thp), _SIN_FLOOR), -k2 * thp
     raise ValueError(f"axis must be 'x' or 'y', not {axis!r}")
+
+
+def adjust_clear(pose, goal, axis: str, speed: float, tol_offset: float = 0.003, gains=K_ADJUST) -> tuple:
+    """Pose adjustment that never drifts onto the face it docks to: Eq. 6, or backing away.
+
+    Eq. 6 leaves x' free (Sec. 5.3.2: it "may diverge possibly resulting in
+    collision"), and with the speed limit it stalls once theta' has decayed
+    while y' is still off.  So while y' is off the module backs away along
+    its lane at ``speed`` (m/s), steering to the heading that gives Eq. 6's
+    ``y_dot' = -k1 y'`` (``sin(theta_d') = -k1 y' / v``, at most 0.3 rad) with
+    ``omega = -k2 (theta' - theta_d')``; with y' inside ``tol_offset`` it
+    turns on the spot, ``omega = -k2 theta'``.  ``axis="x"`` (LEFT/RIGHT
+    docks) drifts along the face, not onto it, and is plain :func:`adjust`.
+    """
+    v, om = adjust(pose, goal, axis, gains)
+    if axis != "y":
+        return v, om
+    xp, yp, thp = relative(np.asarray(goal, dtype=float), np.asarray(pose, dtype=float))[0]
+    k1, k2 = gains
+    if abs(yp) <= tol_offset:
+        return 0.0, -k2 * thp
+    # back away along the lane, steering y' out (Eq. 6 itself stalls once theta' -> 0 with y' still off:
+    # at theta' = 0 it asks for an unbounded v)
+    back = math.copysign(speed, xp if xp else -1.0)
+    theta_d = math.asin(max(-0.3, min(0.3, -k1 * yp / back)))
+    return back, -k2 * float(wrap_angle(thp - theta_d))
 
 
 def aligned(pose, goal, axis: str, tol_offset: float = 0.002, tol_heading: float = 0.015) -> tuple:

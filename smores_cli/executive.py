@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import Reference, adjust, aligned, clip, reference, track
+from .control import Reference, adjust_clear, aligned, clip, reference, track
 from .errors import InputError
 from .fleet import connection_key, wheel_speeds
 from .geometry import Face
@@ -236,7 +236,7 @@ class _Runner:
                 return 0.0, 0.0
             if now - st["since"] > ALIGN_TIMEOUT:
                 return self._retry(who, m, "not aligned")
-            v, om = adjust(pose, st["goal"], st["axis"])
+            v, om = adjust_clear(pose, st["goal"], st["axis"], kin.approach_speed)
             return clip(v, om, kin.approach_speed, kin.turn_rate)
         if st["mode"] == "wait":
             if st["key"] in self.fleet.connections():

@@ -77,3 +77,20 @@ def test_the_left_right_counterpart_aligns_x_and_theta():
 def test_adjust_rejects_an_unknown_axis():
     with pytest.raises(ValueError):
         adjust((0, 0, 0), (0, 0, 0), "z")
+
+
+def test_clear_pose_adjustment_removes_y_without_closing_in_on_the_face():
+    from smores_cli.control import adjust_clear
+    goal = (0.0, 0.0, 0.0)
+    pose = (-0.10, 0.0095, -0.027)  # Eq. 6 alone would drive forwards, onto the face, with y' barely moving
+    assert adjust(pose, goal, "y")[0] > 0
+    xs = []
+    for _ in range(int(20 / 0.025)):
+        v, om = adjust_clear(pose, goal, "y", speed=0.02)
+        v, om = max(-0.02, min(0.02, v)), max(-1.0, min(1.0, om))
+        pose = _drive(pose, v, om, 0.025)
+        xs.append(pose[0])
+        if aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)[0]:
+            break
+    done, xp, yp, thp = aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)
+    assert done and max(xs) <= -0.10 + 1e-9  # it only ever backed away along its lane
