@@ -111,7 +111,6 @@ class _Runner:
         sides = {m for m, a in self.actions.items() if a.to == root and a.to_face.is_side}
         self.deps = {m: ({a.to} - {root}) | (sides if a.to == root and not a.to_face.is_side else set())
                      for m, a in self.actions.items()}
-        self.helper_of = {m: s.helper for m, s in self.sched.items() if s.helper is not None}
         self.docked: set = {root}
         self.structure: set = {root}
         self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
@@ -369,7 +368,7 @@ class _Runner:
         st = self.busy.get(e)
         if st is not None:
             return self._local(e, st, pose)
-        if e in self.busy or self.failed is not None:
+        if self.failed is not None:
             return 0.0, 0.0
         v, om = track(pose, reference(self.routes[e], self.tau)) if e in self.routes else (0.0, 0.0)
         return clip(v, om, self.kin.speed, self.kin.turn_rate)
