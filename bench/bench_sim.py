@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from smores_cli.executive import execute
+from smores_cli.fleet import start_poses
 from smores_cli.generation import random_floor, random_topology
 from smores_cli.io.files import load_poses, load_topology
 from smores_cli.planning import plan
@@ -26,9 +27,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 def world_for(p) -> PyBulletWorld:
     a = p.assignment
-    poses = {m: tuple(a.floor.modules.pose(m)) for m in a.floor.modules.ids}
-    poses.update({h: tuple(a.floor.helpers.pose(h)) for h in a.floor.helpers.ids})
-    return PyBulletWorld(poses, helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width)
+    return PyBulletWorld(start_poses(p), helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width)
 
 
 def run(name: str, p, max_time: float | None) -> str:

@@ -85,6 +85,7 @@ class _Planner:
         lo = np.floor(pts.min(axis=0) / kin.cell).astype(int) - _MARGIN
         hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
         self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
+        self.fields = {}  # goal node -> distance field, for the current action's attempts
 
     # -- set-up ---------------------------------------------------------------------------------------
     def prepare(self):
@@ -314,7 +315,7 @@ class _Planner:
 
     def dock(self, m):
         res, grid = self.res, self.grid
-        self.fields = {}  # goal node -> distance field, for this action's attempts
+        self.fields = {}  # fields are kept for one action's attempts
         act, lane = self.actions[m], self.order.lanes[m]
         t_ready = max((self.docked[d] for d in self.order.before[m]), default=0.0)
         k_barrier = 0

@@ -291,12 +291,9 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 
     doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
     plan = _core(docs.read_plan, doc, sources={"topology": src})
-    if plan.choreography is None:
-        raise InputError("the plan has no routes", file=src.file, field="routes",
-                         expected="a routed plan (smores plan routes by default; or smores route PLAN)")
     with _Progress("simulating") as progress:
-        report = simulate_core(plan, doc, seed=seed, pose_noise=pose_noise, heading_noise=heading_noise,
-                               max_time=max_time, gui=gui, log_path=log_path, progress=progress)
+        report = _core(simulate_core, plan, doc, seed=seed, pose_noise=pose_noise, heading_noise=heading_noise,
+                       max_time=max_time, gui=gui, log_path=log_path, progress=progress, sources={"topology": src})
     _emit(report, output)
     if not report["success"]:
         click.echo(f"smores: error: {src.file}: simulation failed: {report['message']}", err=True)

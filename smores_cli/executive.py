@@ -45,7 +45,7 @@ from .fleet import connection_key, wheel_speeds
 from .geometry import Face
 from .model import Plan, id_key
 
-__all__ = ["Outcome", "ActionRecord", "execute", "CONTROL_HZ"]
+__all__ = ["Outcome", "ActionRecord", "execute", "require_routes", "CONTROL_HZ"]
 
 CONTROL_HZ = 40.0  # command loop (Sec. 3: ~40 Hz UDP exchange)
 POSE_LOG_HZ = 20.0  # /modules/<id>/pose and /tf
@@ -85,6 +85,13 @@ class Outcome:
     final_poses: dict = field(default_factory=dict)
 
 
+def require_routes(plan: Plan) -> None:
+    """Raise :class:`InputError` unless ``plan`` has routes and a schedule to execute."""
+    if plan.choreography is None:
+        raise InputError("the plan has no routes: run `smores plan` (routes are on by default) or "
+                         "`smores route` first", field="routes", expected="a routed plan")
+
+
 class _Step:
     """A checkpoint of the plan clock: at plan time ``tau`` entity ``who`` does ``kind``."""
 
@@ -96,10 +103,8 @@ class _Step:
 
 class _Runner:
     def __init__(self, plan: Plan, fleet, log, max_time: float, retries: int, progress):
+        require_routes(plan)
         chor = plan.choreography
-        if chor is None:
-            raise InputError("the plan has no routes: run `smores plan` (routes are on by default) or "
-                             "`smores route` first", field="routes", expected="a routed plan")
         self.plan, self.fleet, self.log, self.max_time, self.retries = plan, fleet, log, max_time, retries
         self.progress = progress
         self.kin = chor.kinematics
@@ -159,7 +164,7 @@ class _Runner:
         if self.log is not None:
             self.log.event(self.fleet.time(), kind, message, module=who, level=level)
 
-    def _reach(self, step, poses):
+    def _reach(self, step):
         """Run a checkpoint; True when it is done (a manoeuvre it starts then holds the clock), False to
         look again next tick (a gate)."""
         kind, who, m = step.kind, step.who, step.action
@@ -263,20 +268,25 @@ class _Runner:
         raise AssertionError(st["mode"])  # pragma: no cover
 
     def _approach_ref(self, who, st, pose, push=False):
-        """Keep pressing along the approach direction with the heading held (a slow push onto the face)."""
+        """Keep pressing along the approach direction with the heading held (a slow push onto the face).
+
+        The approach runs forwards (TOP leads) or backwards (BOTTOM leads):
+        its sign is where the goal lies along the goal's heading."""
         kin = self.kin
         goal = st["goal"]
+        start = st["stage"] if st["mode"] == "again" else pose
+        c, s = math.cos(goal[2]), math.sin(goal[2])
+        sign = 1.0 if c * (goal[0] - start[0]) + s * (goal[1] - start[1]) >= 0 else -1.0
         if st["mode"] == "again":
-            stage = st["stage"]
             frac = min(1.0, (self.fleet.time() - st["since"]) * kin.approach_speed / max(kin.cell, 1e-9))
-            x = stage[0] + frac * (goal[0] - stage[0])
-            y = stage[1] + frac * (goal[1] - stage[1])
-            ref = Reference(x, y, goal[2], kin.approach_speed if frac < 1 else 0.0, 0.0)
+            x = start[0] + frac * (goal[0] - start[0])
+            y = start[1] + frac * (goal[1] - start[1])
+            ref = Reference(x, y, goal[2], sign * kin.approach_speed if frac < 1 else 0.0, 0.0)
         else:
             ref = Reference(goal[0], goal[1], goal[2], 0.0, 0.0)
         v, om = track(pose, ref)
-        if push:
-            v = max(v, 0.2 * kin.approach_speed)  # lean on the face: the connectors snap within 4 mm
+        if push:  # lean on the face: the connectors snap within 4 mm
+            v = sign * max(sign * v, 0.2 * kin.approach_speed)
         return clip(v, om, kin.approach_speed, kin.turn_rate)
 
     def _retry(self, who, m, why):
@@ -328,7 +338,7 @@ class _Runner:
                     self.failed = f"the run did not finish within --max-time {self.max_time:g} s"
                     self._event("failure", None, "failure: " + self.failed, level=4)
                     break
-                self._advance(poses)
+                self._advance()
                 for e in ids:
                     v, om = self._command(e, poses.get(e))
                     fleet.drive(e, v, om)
@@ -347,12 +357,12 @@ class _Runner:
     def _finished(self) -> bool:
         return len(self.docked) - 1 == len(self.actions) and self.next_step >= len(self.steps) and not self.busy
 
-    def _advance(self, poses):
+    def _advance(self):
         """Move the plan clock one control period unless a checkpoint holds it."""
         if self.busy:
             return
         while self.next_step < len(self.steps) and round(self.steps[self.next_step].tau, 6) <= round(self.tau, 6):
-            if not self._reach(self.steps[self.next_step], poses):
+            if not self._reach(self.steps[self.next_step]):
                 return
             self.next_step += 1
             if self.busy:

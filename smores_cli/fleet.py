@@ -21,7 +21,8 @@ from typing import Protocol
 from .geometry import Face
 from .model import id_key
 
-__all__ = ["Fleet", "MocapSample", "WheelCommand", "wheel_speeds", "connection_key", "WHEEL_BASE", "WHEEL_RADIUS"]
+__all__ = ["Fleet", "MocapSample", "WheelCommand", "wheel_speeds", "connection_key", "start_poses", "WHEEL_BASE",
+           "WHEEL_RADIUS"]
 
 WHEEL_BASE = 0.08  # m, distance between the LEFT and RIGHT wheel contact lines (the module width)
 WHEEL_RADIUS = 0.025  # m, SMORES-EP's LEFT/RIGHT DOF wheels
@@ -61,6 +62,14 @@ def connection_key(a, face_a: Face, b, face_b: Face) -> tuple:
     """A connection in canonical order: the end with the smaller ``(id_key, face)`` first."""
     ends = sorted([(a, Face(face_a)), (b, Face(face_b))], key=lambda e: (id_key(e[0]), e[1].value))
     return ends[0][0], ends[0][1], ends[1][0], ends[1][1]
+
+
+def start_poses(plan) -> dict:
+    """``id -> (x, y, theta)`` of every module and helper on the plan's floor (m, rad): a fleet's start."""
+    floor = plan.assignment.floor
+    poses = {m: tuple(float(v) for v in floor.modules.pose(m)) for m in floor.modules.ids}
+    poses.update({h: tuple(float(v) for v in floor.helpers.pose(h)) for h in floor.helpers.ids})
+    return poses
 
 
 class Fleet(Protocol):

@@ -7,7 +7,8 @@ runs :func:`smores_cli.executive.execute` on it, and logs the run with
 
 from __future__ import annotations
 
-from .executive import execute
+from .executive import execute, require_routes
+from .fleet import start_poses
 from .io import documents as docs
 
 __all__ = ["simulate"]
@@ -39,9 +40,9 @@ def simulate(plan, plan_doc: dict, *, seed: int = 0, pose_noise: float = 0.0, he
     from .io.runlog import RunLog
     from .sim.world import PyBulletWorld
 
+    require_routes(plan)  # before anything is built or written
     a = plan.assignment
-    poses = {m: tuple(float(v) for v in a.floor.modules.pose(m)) for m in a.floor.modules.ids}
-    poses.update({h: tuple(float(v) for v in a.floor.helpers.pose(h)) for h in a.floor.helpers.ids})
+    poses = start_poses(plan)
     width = a.unfolding.topology.module_width
     with PyBulletWorld(poses, helpers=a.floor.helpers.ids, module_width=width, seed=seed, pose_noise=pose_noise,
                        heading_noise=heading_noise, gui=gui) as world:

@@ -6,7 +6,7 @@ import pytest
 
 from smores_cli.errors import InputError
 from smores_cli.executive import execute
-from smores_cli.fleet import connection_key
+from smores_cli.fleet import connection_key, start_poses
 from smores_cli.generation import random_floor, random_topology
 from smores_cli.geometry import Face
 from smores_cli.ideal_fleet import IdealFleet
@@ -17,9 +17,7 @@ from .conftest import TASKS, load_task
 
 def _fleet(p, **kw):
     a = p.assignment
-    poses = {m: tuple(a.floor.modules.pose(m)) for m in a.floor.modules.ids}
-    poses.update({h: tuple(a.floor.helpers.pose(h)) for h in a.floor.helpers.ids})
-    return IdealFleet(poses, helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width, **kw)
+    return IdealFleet(start_poses(p), helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width, **kw)
 
 
 def _targets(p):
