@@ -42,6 +42,9 @@ bench: install
 	$(BIN)/python bench/bench_solvers.py
 	$(BIN)/python bench/bench_routes.py
 	$(BIN)/python bench/bench_sim.py
+	$(BIN)/python bench/bench_sim.py --assemble
+	$(BIN)/python bench/bench_protocol.py
+	$(BIN)/python bench/bench_execute.py
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

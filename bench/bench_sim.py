@@ -6,13 +6,21 @@ ten) the first ``--window`` simulated seconds.  Reported per case: simulated
 seconds, wall seconds (executive + physics, in process, no log), and their
 ratio, the real-time factor.  Targets (simulate issue): >= 20x with 9 modules,
 >= 3x with 100 modules.
+
+``--assemble`` instead runs random trees of ``--assemble-sizes`` modules (one
+helper per five, ``--seeds`` instances each) to the end, without and with
+motion-capture noise (2 mm, 0.01 rad), two at a time, and reports how many
+assemble, the median ratio of simulated to planned makespan, the retries and
+the median real-time factor.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from smores_cli.executive import execute
@@ -40,11 +48,51 @@ def run(name: str, p, max_time: float | None) -> str:
     return f"| {name} | {n} | {outcome.sim_time:.1f} | {wall:.1f} | {outcome.sim_time / wall:.1f} | {done} |"
 
 
+NOISE = {"none": (0.0, 0.0), "2 mm, 0.01 rad": (0.002, 0.01)}
+
+
+def assemble_one(job: tuple) -> tuple:
+    """One random tree simulated to the end: ``(n, noise, success, makespan/planned, retries, rtf)``."""
+    n, seed, noise = job
+    p = plan(random_topology(n, seed), random_floor(n, seed, helpers=max(1, n // 5)), routes=True)
+    a = p.assignment
+    pose_noise, heading_noise = NOISE[noise]
+    with PyBulletWorld(start_poses(p), helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width,
+                       seed=seed, pose_noise=pose_noise, heading_noise=heading_noise) as world:
+        t0 = time.perf_counter()
+        outcome = execute(p, world, max_time=3 * p.choreography.makespan + 120)
+        wall = time.perf_counter() - t0
+    ratio = outcome.makespan / p.choreography.makespan if outcome.success else None
+    return n, noise, outcome.success, ratio, sum(r.retries for r in outcome.actions), outcome.sim_time / wall
+
+
+def assemble(sizes: list, seeds: int, jobs: int) -> None:
+    print("| modules | noise | assembled | median makespan / planned | retries | median real-time factor |")
+    print("|---:|---|---:|---:|---:|---:|")
+    work = [(n, seed, noise) for n in sizes for noise in NOISE for seed in range(seeds)]
+    with ProcessPoolExecutor(jobs) as pool:
+        rows = list(pool.map(assemble_one, work))
+    for n in sizes:
+        for noise in NOISE:
+            got = [r for r in rows if r[0] == n and r[1] == noise]
+            ok = [r for r in got if r[2]]
+            ratio = f"{statistics.median(r[3] for r in ok):.2f}" if ok else "-"
+            print(f"| {n} | {noise} | {len(ok)}/{len(got)} | {ratio} | {sum(r[4] for r in got)} | "
+                  f"{statistics.median(r[5] for r in got):.1f} |", flush=True)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="100", help="random tree sizes")
     parser.add_argument("--window", type=float, default=60.0, help="simulated seconds of each random tree")
+    parser.add_argument("--assemble", action="store_true", help="run random trees to the end instead")
+    parser.add_argument("--assemble-sizes", default="10,20,40", help="random tree sizes for --assemble")
+    parser.add_argument("--seeds", type=int, default=4, help="instances per size for --assemble")
+    parser.add_argument("-j", "--jobs", type=int, default=2, help="simulations at a time for --assemble")
     args = parser.parse_args(argv)
+    if args.assemble:
+        assemble([int(s) for s in args.assemble_sizes.split(",") if s], args.seeds, args.jobs)
+        return 0
     print("| case | modules | simulated s | wall s | real-time factor | result |")
     print("|---|---:|---:|---:|---:|---|")
     top, _ = load_topology(str(EXAMPLES / "holonomic-vehicle" / "topology.yaml"))

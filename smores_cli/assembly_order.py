@@ -7,7 +7,13 @@ solves this by planning the *disassembly*: repeatedly remove a module that
 could be the last to dock - a leaf of what is left (its children are gone),
 not the root, whose staging node is reachable on the routing grid from outside
 the remaining structure and whose path staging node -> staging point ->
-target (and its helper's lane) keeps at least w from every remaining module.
+target (and its helper's lane) keeps at least w from every remaining module,
+and, where possible, where it and its helper can turn on the spot at their
+staging points: the circle a turning cube sweeps (radius w/sqrt(2)) should
+clear every remaining module's square.  Two modules can be in each other's
+way there, so this is a preference: a module whose turns are clear is
+removed before one whose turns are not, and modules in the way of a turn
+that dock later wait for it.
 The reverse of the removal sequence is an assembly order.  Removing a module
 only frees space and turns parents into leaves, so a removable module stays
 removable: the greedy removal finds an order whenever one exists (for this
@@ -91,6 +97,8 @@ class _Approach:
     fixed : tuple
         Per fixed path (S -> T, and the helper's T + w n -> H): ranks of the targets but the module's
         within w of it, in id order.
+    turns : list
+        Ranks of the targets in the way of the turns on the spot at S (and H), in id order.
     legs, helper_legs : list
         ``(G, ranks)`` per candidate staging node (``(G_h, ranks)`` per helper staging node, or
         ``[(None, ())]`` unhelped): the targets but the module's within w of the leg G -> S (G_h -> H).
@@ -103,8 +111,8 @@ class _Approach:
         Whether the two legs keep w from the other module (see :meth:`_Scene.approach`).
     """
 
-    def __init__(self, lane, watch, fixed, legs, helper_legs, later, helper_later, cost, helper_cost, fine):
-        self.lane, self.watch, self.fixed = lane, watch, fixed
+    def __init__(self, lane, watch, fixed, turns, legs, helper_legs, later, helper_later, cost, helper_cost, fine):
+        self.lane, self.watch, self.fixed, self.turns = lane, watch, fixed, turns
         self.legs, self.helper_legs = legs, helper_legs
         self.later, self.helper_later = later, helper_later
         self.cost, self.helper_cost, self.fine = cost, helper_cost, fine
@@ -160,6 +168,18 @@ class _Scene:
         d = _segment_distances(self.pts[near], np.array(starts, dtype=float), np.array(ends, dtype=float))
         return [near[row].tolist() for row in d < self.width - _EPS]
 
+    def turning(self, points: list, skip: int) -> list:
+        """Ranks (but ``skip``) of the targets whose squares come within w/sqrt(2) of any of ``points``: in
+        the way of a cube turning on the spot there.  Targets are squares on the lattice of m_tau's frame."""
+        half, reach = self.width / 2, self.width / np.sqrt(2) - _EPS
+        hit = set()
+        for p in points:
+            for i in self.tree.query_ball_point(p, reach + half * np.sqrt(2)):
+                gap = np.maximum(np.abs(self.pts[i] - p) - half, 0.0)
+                if i != skip and float(np.hypot(*gap)) < reach:
+                    hit.add(i)
+        return sorted(hit)
+
     def clear(self, points: list, starts: list, ends: list) -> np.ndarray:
         """(segments, points) bool: whether each point keeps at least w from each segment."""
         if not len(points) or not len(starts):
@@ -187,6 +207,7 @@ class _Scene:
         near = self.close(t, starts, ends, self.rank[m])
         st, legs, rest = near[0], near[1:1 + len(gx)], near[1 + len(gx):]
         skip = {self.rank[action.to]}
+        turns = self.turning([s] if action.helper is None else [s, h], self.rank[m])
         if action.helper is not None:
             fixed, common = (st, rest[0]), set(st) | set(rest[0]) | set(rest[1])
             helper_legs, h_later, h_cost, fine = self._helper_legs(h_cands, hx, rest[2:], s, t, h, gx, skip)
@@ -195,7 +216,7 @@ class _Scene:
             helper_legs, h_later, h_cost = [(None, ())], [set()], [0.0]
             fine = np.ones((len(gx), 1), dtype=bool)
         return _Approach(lane=(m, action.to, np.asarray(t3, dtype=float), nrm, s),
-                         watch=g_cands + h_cands, fixed=fixed, legs=list(zip(g_cands, map(tuple, legs))),
+                         watch=g_cands + h_cands, fixed=fixed, turns=turns, legs=list(zip(g_cands, map(tuple, legs))),
                          helper_legs=helper_legs, later=[(common | set(x)) - skip for x in legs],
                          helper_later=h_later, cost=[float(np.linalg.norm(x - s)) for x in gx],
                          helper_cost=h_cost, fine=fine)
@@ -336,8 +357,17 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
             return
         pending.discard(m)
         found[m] = (lane, detail)
+        push(m)
+
+    turn_watch = defaultdict(set)  # rank in the way of turns -> modules found whose turns it blocks
+
+    def push(m):
+        """On the heap, modules whose turns are clear first (see the module docstring)."""
+        in_way = [k for k in approaches[m].turns if alive[k]]
+        for k in in_way:
+            turn_watch[k].add(m)
         radial = float(np.hypot(*targets[m][:2]))
-        heapq.heappush(heap, (-depth[m], -round(radial, 9), -rank[m], m))
+        heapq.heappush(heap, (bool(in_way), -depth[m], -round(radial, 9), -rank[m], m))
 
     left = Counter(a.to for a in act.values())  # children not yet removed
     for m in act:
@@ -353,9 +383,16 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
                 check(m)
             if not heap:
                 raise _no_order(pending, why)
-        _, _, _, m = heapq.heappop(heap)
+        blocked, _, _, _, m = heapq.heappop(heap)
+        if not alive[rank[m]] or (blocked and not any(alive[k] for k in approaches[m].turns)):
+            continue  # removed already, or pushed again since with its turns clear
         removed.append(m)
         alive[rank[m]] = False
+        lane, later = found[m]  # what is in the way of its turns and docks later waits for them
+        found[m] = (lane, later + [ids[k] for k in approaches[m].turns if not alive[k] and ids[k] not in later])
+        for j in sorted(turn_watch.pop(rank[m], ()), key=id_key):
+            if alive[rank[j]] and not any(alive[k] for k in approaches[j].turns):
+                push(j)
         front.remove(m)
         ends_left -= m in root_ends
         freed = []

@@ -55,6 +55,7 @@ __all__ = ["choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
+SIDE_CLEARANCE = 0.01  # m beyond w between two manoeuvres at the same time: cubes side by side at w touch
 
 
 class _Entity:
@@ -104,7 +105,7 @@ class _Planner:
             self.footprint[m] = set().union(*self.phase_nodes[m])
             self.structure[m] = set(grid.near(lane.target[0], lane.target[1], self.r))
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
-        tokens = _conflicts(self.phases, w)
+        tokens = _conflicts(self.phases, w + SIDE_CLEARANCE)
         base = grid.size
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
             self.phase_nodes[u][pu].add(base + i)
@@ -548,7 +549,7 @@ def _passes(path, node, k0, k1) -> bool:
 
 
 def _conflicts(phases: dict, width: float) -> list:
-    """Pairs ``((m, i), (k, j))`` of phases of two actions whose paths come closer than w."""
+    """Pairs ``((m, i), (k, j))`` of phases of two actions whose paths come closer than ``width`` (m)."""
     segs, owner = [], []
     for m, ps in phases.items():
         for i, p in enumerate(ps):

@@ -16,7 +16,7 @@ import click
 from . import __version__
 from .errors import InputError, SmoresError
 from .io import documents as docs
-from .io.files import load_json, load_poses, load_topology
+from .io.files import load_fleet, load_json, load_poses, load_topology
 from .io.output import dumps, write_text
 from .io.summary import summary_text
 from .model import SCHEDULES, Kinematics
@@ -297,6 +297,74 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
     _emit(report, output)
     if not report["success"]:
         click.echo(f"smores: error: {src.file}: simulation failed: {report['message']}", err=True)
+        sys.exit(1)
+
+
+@main.command()
+@click.argument("poses_file", metavar="POSES", type=input_path)
+@click.option("--fleet-out", required=True, type=click.Path(dir_okay=False, writable=True),
+              help="Write the fleet file (where each module and the motion capture listen) once serving.")
+@click.option("--bind", default="127.0.0.1", show_default=True, help="Address the virtual modules listen on.")
+@click.option("--base-port", type=click.IntRange(0, 65535), default=0, show_default=True,
+              help="Module i (in id order) on N + i, the motion capture on N + the count; 0: any free ports.")
+@click.option("--loss", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
+              help="Probability that a datagram in or out is lost.")
+@click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="Delay of every datagram in or out, s.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the packet loss.")
+@click.option("--state-out", type=click.Path(dir_okay=False, writable=True), default=None,
+              help="On SIGINT/SIGTERM, write the final poses and connections here (JSON).")
+@click.option("--key-file", type=input_path, default=None,
+              help="Shared key: refuse commands that are not signed with it (HMAC-SHA256).")
+@click.option("--module-width", type=click.FloatRange(min=0, min_open=True), default=0.08, show_default=True,
+              help="Module width w, m.")
+def emulate(poses_file, fleet_out, bind, base_port, loss, latency, seed, state_out, key_file, module_width):
+    """Stand in for the modules: one virtual module per id of POSES over UDP, until SIGINT/SIGTERM.
+
+    Differential-drive kinematics, ideal EP-Faces with the simulator's area of acceptance, the 250 ms
+    wheel watchdog, and a motion-capture stream of their poses (docs/protocol.md).
+    """
+    from .emulator import serve
+    from .protocol import read_key
+
+    floor, _ = load_poses(poses_file)
+    poses = {m: tuple(float(v) for v in floor.modules.pose(m)) for m in floor.modules.ids}
+    poses.update({h: tuple(float(v) for v in floor.helpers.pose(h)) for h in floor.helpers.ids})
+    key = read_key(key_file) if key_file else None
+    serve(poses, floor.helpers.ids, fleet_out=fleet_out, state_out=state_out, bind=bind, base_port=base_port,
+          loss=loss, latency=latency, seed=seed, key=key, module_width=module_width)
+
+
+@main.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
+@click.option("--fleet", "fleet_file", required=True, type=input_path,
+              help="The fleet file: modules: {id: {host, port}}, mocap: {host, port}.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
+              help="Write the run to this MCAP file (Foxglove-readable).")
+@click.option("--key-file", type=input_path, default=None, help="Shared key: sign every datagram with it.")
+@click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Seconds before the run stops as failed [default: 3 x the planned makespan + 120].")
+@output_option
+def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
+    """Run a routed plan on the modules of a fleet over UDP; print a smores.report/1 report.
+
+    The same executive and log as smores simulate.  Exits 0 only if every dock happened and the
+    connections held equal the target topology's; a module that stops answering or loses its
+    motion-capture pose stops every module, ends the log and exits 1.
+    """
+    from .hardware import execute_on_fleet
+    from .protocol import read_key
+
+    doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    plan = _core(docs.read_plan, doc, sources={"topology": src})
+    fleet_doc, fsrc = load_fleet(fleet_file)
+    key = read_key(key_file) if key_file else None
+    with _Progress("executing") as progress:
+        report = _core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,
+                       progress=progress, fleet_file=fsrc.file, sources={"topology": src})
+    _emit(report, output)
+    if not report["success"]:
+        click.echo(f"smores: error: {fsrc.file}: execution failed: {report['message']}", err=True)
         sys.exit(1)
 
 

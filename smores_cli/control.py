@@ -12,6 +12,11 @@ rad/s) of the differential-drive model (Eq. 4); the executive
   zero (LEFT/RIGHT docks), from ``x_dot' = cos(theta') v``.
 * The approach (Sec. 5.3.3) is :func:`track` on the route's straight last
   leg: the heading is held by the feedback.
+* :func:`side_offset` moves the line a module aligns to away from docked
+  modules beside its lane: targets next to each other touch (their centres
+  are w apart), so a module sliding into its place past a docked neighbour
+  has no clearance at all unless it keeps some inside the EP-Face's 7 mm
+  area of acceptance (Sec. 3).
 
 References
 ----------
@@ -27,7 +32,7 @@ import numpy as np
 
 from .geometry import relative, wrap_angle
 
-__all__ = ["Reference", "reference", "track", "adjust", "adjust_clear", "aligned", "clip"]
+__all__ = ["Reference", "reference", "track", "adjust", "adjust_clear", "aligned", "clip", "side_offset"]
 
 K_ADJUST = (2.0, 1.0)  # Eq. 6: K = diag(2, 1) (1/s)
 _SIN_FLOOR = 0.05  # |sin theta'| used below this in Eq. 6's inverse (the law is singular at theta' = 0)
@@ -139,3 +144,57 @@ def aligned(pose, goal, axis: str, tol_offset: float = 0.002, tol_heading: float
     xp, yp, thp = relative(np.asarray(goal, dtype=float), np.asarray(pose, dtype=float))[0]
     off = yp if axis == "y" else xp
     return abs(off) <= tol_offset and abs(thp) <= tol_heading, float(xp), float(yp), float(thp)
+
+
+def side_offset(goal, axis: str, stage, neighbours, width: float, margin: float = 0.0015,
+                limit: float = 0.004) -> float:
+    """Lateral offset (m) of the line to align to, keeping ``margin`` from docked modules beside the lane.
+
+    Parameters
+    ----------
+    goal : array_like (3,)
+        The module's target pose (x, y, theta), world frame, m and rad.
+    axis : {"y", "x"}
+        The lateral axis of pose adjustment in the goal's frame (``"y"``:
+        TOP/BOTTOM docks approach along x'; ``"x"``: LEFT/RIGHT docks along y').
+    stage : array_like (2,)
+        Where the approach starts (x, y), world frame, m.
+    neighbours : array_like (k, 3)
+        Measured poses of docked modules (world frame); those beside the
+        lane (laterally between w/2 and 3w/2 from it, overlapping what the
+        module sweeps from ``stage`` to ``goal`` along it) are walls.
+    width : float
+        Module width w, m.
+    margin : float
+        Clearance to keep from each wall, m.
+    limit : float
+        Largest offset, m (well inside the 7 mm area of acceptance, Sec. 3).
+
+    Returns
+    -------
+    float
+        The offset along the lateral axis, m: 0 with no wall, away from a
+        wall on one side, midway between walls on both sides.
+
+    Notes
+    -----
+    A wall turned by ``d`` from the goal's axes reaches ``(w/2)(|cos d| + |sin d|)``
+    towards the lane; the module keeps ``w/2`` plus that plus ``margin`` from it.
+    """
+    g = np.asarray(goal, dtype=float)
+    nb = np.asarray(neighbours, dtype=float).reshape(-1, 3)
+    if not len(nb):
+        return 0.0
+    lat = 1 if axis == "y" else 0
+    rel = relative(g, nb)  # (k, 3): x', y', theta' of each neighbour in the goal's frame
+    st = relative(g, np.array([stage[0], stage[1], g[2]], dtype=float))[0]
+    lo_run, hi_run = sorted((0.0, float(st[1 - lat])))
+    along, side = rel[:, 1 - lat], rel[:, lat]
+    gap_along = np.abs(along - np.clip(along, lo_run, hi_run))
+    turn = np.abs(np.remainder(rel[:, 2] + math.pi / 4, math.pi / 2) - math.pi / 4)
+    reach = width / 2 * (1.0 + np.abs(np.cos(turn)) + np.abs(np.sin(turn))) + margin
+    wall = (gap_along < width - 1e-3) & (np.abs(side) > width / 2) & (np.abs(side) < 1.5 * width)
+    lo = max([-limit] + (side[wall & (side < 0)] + reach[wall & (side < 0)]).tolist())
+    hi = min([limit] + (side[wall & (side > 0)] - reach[wall & (side > 0)]).tolist())
+    off = min(max(0.0, lo), hi) if lo <= hi else (lo + hi) / 2
+    return float(min(max(off, -limit), limit))

@@ -18,6 +18,13 @@ collision-free timing is kept however long an action takes:
   helper aligns itself to the module it is to lift;
 * *approach* (Sec. 5.3.3): the face is energised and the route's straight last
   leg is followed with the heading held;
+* *the structure's frame*: a structure gets pushed a few millimetres on the
+  floor as modules dock to it, so a module's last leg and goal are taken in
+  the structure's measured frame (:func:`~smores_cli.geometry.fit_rigid` of
+  the docked modules near its target, their motion-capture poses averaged
+  while they stand), and moved sideways away from docked modules beside its
+  lane (:func:`~smores_cli.control.side_offset`, at most 4 mm, inside the
+  area of acceptance); its helper's route moves with it;
 * *confirm*: the connection must be reported by the connectors; if it is not
   there in time the module backs off to the staging point, re-aligns and
   approaches again, a bounded number of times, then the action fails.
@@ -39,10 +46,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import Reference, adjust_clear, aligned, clip, reference, track
-from .errors import InputError
+from .control import Reference, adjust_clear, aligned, clip, reference, side_offset, track
+from .errors import ExecutionError, InputError
 from .fleet import connection_key, wheel_speeds
-from .geometry import Face
+from .geometry import Face, fit_rigid
 from .model import Plan, id_key
 
 __all__ = ["Outcome", "ActionRecord", "execute", "require_routes", "CONTROL_HZ"]
@@ -51,6 +58,8 @@ CONTROL_HZ = 40.0  # command loop (Sec. 3: ~40 Hz UDP exchange)
 POSE_LOG_HZ = 20.0  # /modules/<id>/pose and /tf
 SCENE_LOG_HZ = 2.0  # /scene
 ALIGN_TIMEOUT = 6.0  # s of pose adjustment before the action retries
+SETTLE_RATE = 0.1  # per control period: weight of a new sample in a docked module's averaged pose
+FRAME_RADIUS = 0.3  # m: docked modules whose targets lie this near a module's target give its structure frame
 CONFIRM_WAIT = 2.0  # s past the planned dock before a dock counts as missed
 RETRIES = 3
 
@@ -108,16 +117,23 @@ class _Runner:
         self.plan, self.fleet, self.log, self.max_time, self.retries = plan, fleet, log, max_time, retries
         self.progress = progress
         self.kin = chor.kinematics
+        self.width = plan.assignment.unfolding.topology.module_width
         self.routes = {e: np.asarray(r, dtype=float) for e, r in chor.routes.items()}
         self.actions = {a.module: a for g in plan.groups for a in g.actions}
         self.sched = {s.module: s for s in chor.schedule}
         self.records = {m: ActionRecord(m, self.actions[m].to, self.sched[m].helper) for m in self.actions}
-        root = plan.assignment.root_module
+        a = plan.assignment
+        root = a.root_module
         sides = {m for m, a in self.actions.items() if a.to == root and a.to_face.is_side}
         self.deps = {m: ({a.to} - {root}) | (sides if a.to == root and not a.to_face.is_side else set())
                      for m, a in self.actions.items()}
         self.docked: set = {root}
         self.structure: set = {root}
+        self.poses: dict = {}  # the latest motion-capture poses
+        self.settled: dict = {}  # structure entity -> averaged measured (x, y, cos theta, sin theta)
+        self.targets = {m: np.asarray(a.targets.pose(m), dtype=float) for m in a.targets.ids}
+        self.frame: dict = {}  # entity -> (cos, sin, tx, ty, dtheta): planned -> measured, for its route and goals
+        self.frames: dict = {}  # action module -> its frame
         self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
         self.failed: str | None = None
         self.tau = 0.0
@@ -150,12 +166,60 @@ class _Runner:
                 yield _Step(s.release, 1, "release", h, m)
 
     def _goal(self, who, m):
-        """The pose ``who`` aligns to for action ``m``: the module's target; a helper's end of approach."""
+        """The pose ``who`` aligns to for action ``m``: the module's target; a helper's end of approach
+        (moved by the side-clearance shift)."""
         s = self.sched[m]
         if who == m:
-            return self.routes[m][-1, 1:4]
-        r = reference(self.routes[who], s.pickup - self.kin.dock_time)
-        return np.array([r.x, r.y, r.theta])
+            goal = self.routes[m][-1, 1:4].copy()
+        else:
+            r = reference(self.routes[who], s.pickup - self.kin.dock_time)
+            goal = np.array([r.x, r.y, r.theta])
+        return self._moved(who, goal)
+
+    def _moved(self, who, pose):
+        """``pose`` (x, y, theta) in ``who``'s current frame (unchanged outside a docking manoeuvre)."""
+        f = self.frame.get(who)
+        if f is None:
+            return np.asarray(pose, dtype=float)
+        c, s, tx, ty, dth = f
+        x, y, th = pose
+        return np.array([c * x - s * y + tx, s * x + c * y + ty, th + dth])
+
+    def _frame_of(self, m):
+        """Action ``m``'s frame: planned -> measured structure, then the side clearance (see the module
+        docstring).  Worked out at its first alignment, again when its gate opens."""
+        if m not in self.frames:
+            s, kin = self.sched[m], self.kin
+            goal = self.routes[m][-1, 1:4]
+            near = [k for k in self.settled if np.hypot(*(self.targets[k][:2] - goal[:2])) < FRAME_RADIUS]
+            near = sorted(near or self.settled, key=id_key)
+            measured = [self._settled_pose(k) for k in near]
+            dth, tx, ty = fit_rigid([self.targets[k] for k in near], measured)
+            c, sn = math.cos(dth), math.sin(dth)
+            g = np.array([c * goal[0] - sn * goal[1] + tx, sn * goal[0] + c * goal[1] + ty, goal[2] + dth])
+            t_align = s.approach if s.helper is None else s.pickup - kin.dock_time - kin.cell / kin.approach_speed
+            st = reference(self.routes[m], t_align)
+            stage = (c * st.x - sn * st.y + tx, sn * st.x + c * st.y + ty)
+            walls = [self._settled_pose(k) for k in sorted(self.settled, key=id_key)]
+            axis = self._axis(m, m)
+            off = side_offset(g, axis, stage, walls, self.width)
+            lat = (-math.sin(g[2]), math.cos(g[2])) if axis == "y" else (math.cos(g[2]), math.sin(g[2]))
+            self.frames[m] = (c, sn, tx + off * lat[0], ty + off * lat[1], dth)
+        return self.frames[m]
+
+    def _frame_onto(self, m):
+        """The frame that takes action ``m``'s module from where the plan stages it to where it is measured
+        (a helper's approach, pickup and push are planned relative to that pose)."""
+        s, kin = self.sched[m], self.kin
+        st = reference(self.routes[m], s.pickup - kin.dock_time - kin.cell / kin.approach_speed)
+        x, y, th = self.poses[m]
+        dth = float(math.remainder(th - st.theta, 2 * math.pi))
+        c, sn = math.cos(dth), math.sin(dth)
+        return c, sn, x - (c * st.x - sn * st.y), y - (sn * st.x + c * st.y), dth
+
+    def _settled_pose(self, k):
+        v = self.settled[k]
+        return (v[0], v[1], math.atan2(v[3], v[2]))
 
     def _axis(self, who, m):
         return "x" if who == m and self.actions[m].face.is_side else "y"
@@ -174,8 +238,14 @@ class _Runner:
             self._event("start", m, f"start: module {m} to {a.to} ({a.face.value}-{a.to_face.value})")
             return True
         if kind == "gate":
-            return self.deps[m] <= self.docked
+            if not self.deps[m] <= self.docked:
+                return False
+            self.frames.pop(m, None)  # the parent is in place now: look at the structure again
+            if self.sched[m].helper is not None:
+                self.frame[self.sched[m].helper] = self._frame_of(m)
+            return True
         if kind in ("align", "align-helper"):
+            self.frame[who] = self._frame_of(m)
             self.busy[who] = {"mode": "align", "m": m, "since": self.fleet.time(), "axis": self._axis(who, m),
                               "goal": self._goal(who, m), "ok": 0}
             return True
@@ -184,6 +254,7 @@ class _Runner:
             return True
         if kind == "energise-helper":
             self.fleet.set_connector(who, Face.TOP, True)
+            self.frame[who] = self._frame_onto(m)  # the helper docks to the module where it stands
             return True
         if kind == "confirm-pickup":
             return self._confirm(who, m, connection_key(who, Face.TOP, m, a.face.opposite), "pickup")
@@ -191,6 +262,7 @@ class _Runner:
             return self._confirm(m, m, connection_key(m, a.face, a.to, a.to_face), "docked")
         if kind == "release":
             self.fleet.set_connector(who, Face.TOP, False)
+            self.frame.pop(who, None)
             self._event("release", who, f"release: helper {who} lets go of module {m}")
             return True
         raise AssertionError(kind)  # pragma: no cover
@@ -209,6 +281,7 @@ class _Runner:
             rec.docked, rec.outcome = self.fleet.time(), "docked"
             self.docked.add(m)
             self.structure.add(m)
+            self.frame.pop(m, None)
             a = self.actions[m]
             self._event("docked", m, f"docked: module {m} to {a.to} ({a.face.value}-{a.to_face.value})")
             if self.progress is not None:
@@ -227,8 +300,9 @@ class _Runner:
                 self.log.alignment(now, who, xp, yp, thp, st["axis"])
             st["ok"] = st["ok"] + 1 if done else 0
             off = yp if st["axis"] == "y" else xp
-            if st["ok"] >= 3 or (now - st["since"] > ALIGN_TIMEOUT and abs(off) <= 0.006):
-                # aligned (or, after the timeout, inside the 7 mm area of acceptance: good enough)
+            if st["ok"] >= 3 or (now - st["since"] > ALIGN_TIMEOUT and abs(off) <= 0.006 and abs(thp) <= 0.05):
+                # aligned (or, after the timeout, inside the 7 mm area of acceptance and a few degrees: good
+                # enough)
                 if who == m:
                     self.records[m].aligned = now
                 self._event("aligned", who, f"aligned: {who} for module {m} (x'={xp:.4f} m, y'={yp:.4f} m, "
@@ -239,7 +313,7 @@ class _Runner:
                     del self.busy[who]
                 return 0.0, 0.0
             if now - st["since"] > ALIGN_TIMEOUT:
-                return self._retry(who, m, "not aligned")
+                return self._retry(who, m, "not aligned", again=st.get("then") == "again")
             v, om = adjust_clear(pose, st["goal"], st["axis"], kin.approach_speed)
             return clip(v, om, kin.approach_speed, kin.turn_rate)
         if st["mode"] == "wait":
@@ -289,7 +363,10 @@ class _Runner:
             v = sign * max(sign * v, 0.2 * kin.approach_speed)
         return clip(v, om, kin.approach_speed, kin.turn_rate)
 
-    def _retry(self, who, m, why):
+    def _retry(self, who, m, why, again=True):
+        """Back off to the staging point and align again; then approach again (``again``, after a missed
+        dock) or hand back to the plan clock (a first alignment that failed: the face is not energised yet
+        and the route's approach follows)."""
         rec = self.records[m]
         rec.retries += 1
         if rec.retries > self.retries:
@@ -304,12 +381,12 @@ class _Runner:
         helper = who != m
         t_stage = s.pickup - self.kin.dock_time - self.kin.cell / self.kin.approach_speed if helper else s.approach
         r = reference(self.routes[who], t_stage)
-        stage = np.array([r.x, r.y, r.theta])
+        stage = self._moved(who, (r.x, r.y, r.theta))
         key = connection_key(who, Face.TOP, m, a.face.opposite) if helper else \
             connection_key(m, a.face, a.to, a.to_face)
         self.busy[who] = {"mode": "back", "m": m, "since": self.fleet.time(), "stage": stage,
                           "goal": self._goal(who, m), "axis": self._axis(who, m), "ok": 0, "key": key,
-                          "what": "pickup" if helper else "docked", "then": "again"}
+                          "what": "pickup" if helper else "docked", "then": "again" if again else None}
         return 0.0, 0.0
 
     # -- the loop -----------------------------------------------------------------------------------------
@@ -322,7 +399,7 @@ class _Runner:
         try:
             while True:
                 now = fleet.time()
-                poses = {e: (s.x, s.y, s.theta) for e, s in fleet.mocap().items()}
+                poses = self.poses = {e: (s.x, s.y, s.theta) for e, s in fleet.mocap().items()}
                 if self.log is not None and now >= next_pose_log - 1e-9:
                     for e in ids:
                         if e in poses:
@@ -332,6 +409,7 @@ class _Runner:
                 if self.log is not None and now >= next_scene_log - 1e-9:
                     self.log.scene(now, poses, docked=set(self.structure))
                     next_scene_log = now + 1.0 / SCENE_LOG_HZ
+                self._settle(poses)
                 if self.failed is not None or self._finished():
                     break
                 if now > self.max_time:
@@ -350,9 +428,23 @@ class _Runner:
             interrupted = True
             self.failed = "interrupted (Ctrl-C)"
             self._event("failure", None, "failure: interrupted", level=4)
+        except ExecutionError as e:  # the fleet cannot go on (a module stopped answering, poses lost, ...)
+            self.failed = e.message
+            fleet.stop()  # the stop burst first, then the log
+            self._event("failure", None, "failure: " + e.message, level=4)
         finally:
             fleet.stop()
         return self._outcome(wallclock.perf_counter() - t_wall, interrupted)
+
+    def _settle(self, poses):
+        """Average the measured poses of the structure's modules (they stand still: noise averages out)."""
+        for e in self.structure:
+            q = poses.get(e)
+            if q is None:
+                continue
+            new = np.array([q[0], q[1], math.cos(q[2]), math.sin(q[2])])
+            old = self.settled.get(e)
+            self.settled[e] = new if old is None else old + SETTLE_RATE * (new - old)
 
     def _finished(self) -> bool:
         return len(self.docked) - 1 == len(self.actions) and self.next_step >= len(self.steps) and not self.busy
@@ -380,7 +472,12 @@ class _Runner:
             return self._local(e, st, pose)
         if self.failed is not None:
             return 0.0, 0.0
-        v, om = track(pose, reference(self.routes[e], self.tau)) if e in self.routes else (0.0, 0.0)
+        if e not in self.routes:
+            return 0.0, 0.0
+        ref = reference(self.routes[e], self.tau)
+        if e in self.frame:
+            ref.x, ref.y, ref.theta = self._moved(e, (ref.x, ref.y, ref.theta))  # v and omega unchanged
+        v, om = track(pose, ref)
         return clip(v, om, self.kin.speed, self.kin.turn_rate)
 
     def _outcome(self, wall, interrupted) -> Outcome:

@@ -200,15 +200,17 @@ def random_floor(n: int, seed: int, module_width: float = 0.08, gap: float = 0.0
     """Random poses for ``n`` modules (and ``helpers`` helpers) on the floor.
 
     Centres lie on a jittered square grid of pitch ``module_width + 2 * gap``
-    (a random subset of its cells, filled to ``density``), so every pair is at
-    least ``module_width`` apart; headings are uniform in [-pi, pi).
+    (a random subset of its cells, filled to ``density``), jittered so that
+    every pair is at least ``module_width * sqrt(2)`` apart: two cubes never
+    overlap, whatever their headings (uniform in [-pi, pi)).
     """
     rng = np.random.default_rng(seed)
     total = n + helpers
     pitch = module_width + 2 * gap
     side = max(1, math.ceil(math.sqrt(total / density)))
     cells = rng.choice(side * side, size=total, replace=False)
-    jitter = rng.uniform(-gap * 0.999, gap * 0.999, size=(total, 2))
+    reach = 0.99 * max(0.0, min(gap, (pitch - module_width * math.sqrt(2)) / 2))  # room for the rounding
+    jitter = rng.uniform(-reach, reach, size=(total, 2))
     xy = np.stack([cells % side, cells // side], axis=1) * pitch + jitter
     xy -= xy.mean(axis=0)
     theta = rng.uniform(-math.pi, math.pi, size=total)

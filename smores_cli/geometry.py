@@ -51,6 +51,7 @@ __all__ = [
     "nearest_heading",
     "point_path_distance",
     "segment_gaps",
+    "fit_rigid",
 ]
 
 
@@ -208,3 +209,25 @@ def segment_gaps(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> 
     cross = (orient(a, b, p) * orient(a, b, q) < 0) & (orient(p, q, a) * orient(p, q, b) < 0)
     d = np.minimum.reduce([to_segment(p, a, b), to_segment(q, a, b), to_segment(a, p, q), to_segment(b, p, q)])
     return np.where(cross, 0.0, d)
+
+
+def fit_rigid(planned, measured) -> tuple:
+    """The planar rigid motion that takes ``planned`` poses onto ``measured`` ones: ``(dtheta, tx, ty)``.
+
+    ``measured ~ R(dtheta) planned + t`` (rad, m): ``dtheta`` is the circular
+    mean of the heading differences, ``t`` the difference of the centroids
+    after the rotation.  Used to express a plan in the frame of a structure
+    that has been pushed a little on the floor (Sec. 6).
+
+    Parameters
+    ----------
+    planned, measured : array_like (k, 3)
+        Poses (x, y, theta), m and rad; k >= 1.
+    """
+    p = np.asarray(planned, dtype=float).reshape(-1, 3)
+    q = np.asarray(measured, dtype=float).reshape(-1, 3)
+    d = q[:, 2] - p[:, 2]
+    dth = math.atan2(float(np.sin(d).mean()), float(np.cos(d).mean()))
+    c, s = math.cos(dth), math.sin(dth)
+    px, py = p[:, 0].mean(), p[:, 1].mean()
+    return dth, float(q[:, 0].mean() - (c * px - s * py)), float(q[:, 1].mean() - (s * px + c * py))

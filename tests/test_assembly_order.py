@@ -107,3 +107,20 @@ def test_two_modules_facing_each_other_unconnected_cannot_be_assembled():
     ))
     with pytest.raises(PlanningError, match="no docking order exists: modules .+, .+ cannot be approached"):
         _order(t, helpers=1)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(2, 60), st.integers(0, 10_000))
+def test_a_module_in_the_way_of_a_turn_docks_after_it_or_waits_for_it(n, seed):
+    """A module in the way of another's turn on the spot at its staging point (a turning cube sweeps
+    w/sqrt(2)) that docks later waits until the turning module is docked."""
+    from smores_cli.assembly_order import _Scene
+
+    p, targets, actions, grid, result = _order(random_topology(n, seed))
+    scene = _Scene(targets, grid, 0.08, 0.1)
+    act = {a.module: a for a in actions}
+    position = {m: i for i, m in enumerate(result.order)}
+    for m in result.order:
+        for k in (scene.ids[i] for i in scene.approach(m, act[m]).turns):
+            if position.get(k, -1) > position[m]:
+                assert m in result.before[k], (m, k)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from smores_cli.control import adjust, aligned, reference, track
+from smores_cli.control import adjust, aligned, reference, side_offset, track
 
 
 def _drive(pose, v, om, dt):
@@ -94,3 +94,48 @@ def test_clear_pose_adjustment_removes_y_without_closing_in_on_the_face():
             break
     done, xp, yp, thp = aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)
     assert done and max(xs) <= -0.10 + 1e-9  # it only ever backed away along its lane
+
+
+W = 0.08
+GOAL = (0.3, -0.2, 0.4)  # a TOP/BOTTOM dock: the lane runs along the goal's x axis, y' is lateral
+
+
+def _at(goal, xp, yp, dth=0.0):
+    """The world pose at (x', y', theta') in ``goal``'s frame."""
+    c, s = math.cos(goal[2]), math.sin(goal[2])
+    return (goal[0] + c * xp - s * yp, goal[1] + s * xp + c * yp, goal[2] + dth)
+
+
+STAGE = _at(GOAL, 0.1, 0.0)[:2]
+
+
+def test_side_offset_is_zero_without_walls_beside_the_lane():
+    assert side_offset(GOAL, "y", STAGE, [], W) == 0.0
+    # the parent at the end of the lane and a module two lanes away are no walls
+    assert side_offset(GOAL, "y", STAGE, [_at(GOAL, -W, 0.0), _at(GOAL, 0.0, 2 * W)], W) == 0.0
+    # nor is a module beside the lane's far end, past where the module sweeps
+    assert side_offset(GOAL, "y", STAGE, [_at(GOAL, 0.1 + 1.2 * W, W)], W) == 0.0
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_side_offset_keeps_the_margin_from_a_wall_on_one_side(side):
+    off = side_offset(GOAL, "y", STAGE, [_at(GOAL, 0.0, side * W)], W, margin=0.0015)
+    assert off == pytest.approx(-side * 0.0015)
+    # a wall pushed 1 mm into the lane asks for 1 mm more; a turned wall reaches further in
+    assert side_offset(GOAL, "y", STAGE, [_at(GOAL, 0.05, side * (W - 0.001))], W, margin=0.0015) == \
+        pytest.approx(-side * 0.0025)
+    turned = side_offset(GOAL, "y", STAGE, [_at(GOAL, 0.0, side * W, math.radians(2))], W, margin=0.0015)
+    assert abs(turned) == pytest.approx(0.0015 + W / 2 * (math.cos(math.radians(2)) + math.sin(math.radians(2)) - 1))
+
+
+def test_side_offset_centres_between_two_walls_and_stays_within_its_limit():
+    both = [_at(GOAL, 0.0, W + 0.002), _at(GOAL, 0.0, -W)]
+    assert side_offset(GOAL, "y", STAGE, both, W, margin=0.0015) == pytest.approx(0.001)
+    assert side_offset(GOAL, "y", STAGE, [_at(GOAL, 0.0, W - 0.02)], W, limit=0.004) == -0.004
+
+
+def test_side_offset_of_a_left_right_dock_is_along_x():
+    goal = (0.0, 0.0, 0.0)
+    stage = (0.0, -0.1)  # a LEFT dock: the lane runs along y', x' is lateral
+    assert side_offset(goal, "x", stage, [(W, -0.05, 0.0)], W, margin=0.001) == pytest.approx(-0.001)
+    assert side_offset(goal, "y", stage, [(W, -0.05, 0.0)], W) == 0.0  # along y' it is no wall

@@ -110,3 +110,29 @@ def test_an_impossible_run_ends_at_the_time_limit(routed):
 def test_a_plan_without_routes_is_refused():
     with pytest.raises(InputError, match="no routes"):
         execute(plan(*load_task("rc-car")), IdealFleet({}))
+
+
+@pytest.mark.parametrize("name", ["mobile-manipulator", "rc-car"])
+def test_modules_dock_to_the_structure_where_it_is_measured(routed, name):
+    """A root 9 mm and 2 degrees off its planned pose (a structure pushed on the floor): every module,
+    the helped ones too, docks to it where motion capture sees it, not where the plan put it."""
+    p = routed[name]
+    root = p.assignment.root_module
+    dth, t = math.radians(2.0), (0.009, -0.004)
+    poses = start_poses(p)
+    x0, y0, th0 = poses[root]
+    poses[root] = (x0 + t[0], y0 + t[1], th0 + dth)
+    fleet = IdealFleet(poses, helpers=p.assignment.floor.helpers.ids, module_width=fleet_width(p), seed=2,
+                       pose_noise=0.001, heading_noise=0.005)
+    outcome = execute(p, fleet)
+    assert outcome.success, outcome.message
+    truth = fleet.true_poses()
+    c, s = math.cos(dth), math.sin(dth)
+    for m, (x, y, th) in _targets(p).items():  # the plan's targets moved with the root
+        want = (x0 + t[0] + c * (x - x0) - s * (y - y0), y0 + t[1] + s * (x - x0) + c * (y - y0))
+        assert math.dist(truth[m][:2], want) < 0.004, m
+        assert abs(math.remainder(truth[m][2] - th - dth, 2 * math.pi)) < 0.03, m
+
+
+def fleet_width(p):
+    return p.assignment.unfolding.topology.module_width

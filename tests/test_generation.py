@@ -1,3 +1,4 @@
+import math
 from collections import deque
 
 import numpy as np
@@ -43,11 +44,12 @@ def test_random_topologies_satisfy_definition_1(n, seed):
 
 @given(st.integers(1, 300), st.integers(0, 10**6), st.integers(0, 4))
 def test_random_floors_keep_modules_apart(n, seed, helpers):
+    """Centres at least w sqrt(2) apart: two cubes cannot overlap whatever their headings."""
     t = random_topology(n, seed)
     f = random_floor(n, seed, helpers=helpers)
     xy = np.vstack([f.modules.array[:, :2], f.helpers.array[:, :2]])
     if len(xy) > 1:
-        assert pdist(xy).min() >= t.module_width
+        assert pdist(xy).min() >= t.module_width * math.sqrt(2)
     check_floor(f, t)
 
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.geometry import Face, child_offset, compose, parse_face, relative, segment_gaps, wrap_angle
+from smores_cli.geometry import Face, child_offset, compose, fit_rigid, parse_face, relative, segment_gaps, wrap_angle
 
 
 def test_face_frames_follow_fig5b_conventions():
@@ -89,3 +89,15 @@ def test_crossing_segments_have_no_gap_and_parallel_ones_their_offset():
     gaps = segment_gaps([[0, 0], [0, 0]], [[1, 1], [1, 0]], [[0, 1], [0, 0.3]], [[1, 0], [1, 0.3]])
     assert gaps[0] == 0.0
     assert gaps[1] == pytest.approx(0.3)
+
+
+@given(st.floats(-3, 3), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.integers(1, 6), st.integers(0, 10**6))
+def test_fit_rigid_recovers_a_rigid_motion(dth, tx, ty, k, seed):
+    rng = np.random.default_rng(seed)
+    planned = np.column_stack([rng.uniform(-1, 1, (k, 2)), rng.uniform(-math.pi, math.pi, k)])
+    c, s = math.cos(dth), math.sin(dth)
+    moved = np.column_stack([c * planned[:, 0] - s * planned[:, 1] + tx, s * planned[:, 0] + c * planned[:, 1] + ty,
+                             planned[:, 2] + dth + 2 * math.pi * rng.integers(-1, 2, k)])
+    got = fit_rigid(planned, moved)
+    assert abs(math.remainder(got[0] - dth, 2 * math.pi)) < 1e-9
+    assert got[1:] == pytest.approx((tx, ty), abs=1e-9)

@@ -2,6 +2,9 @@
 
 import json
 import math
+import signal
+import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -14,7 +17,7 @@ from smores_cli.io.output import dumps
 from smores_cli.io.runlog import read_run
 from smores_cli.planning import plan
 
-from .test_cli import EXAMPLES, TASKS, run
+from .test_cli import ENV, EXAMPLES, SMORES, TASKS, run
 
 WALL = {"wall_time", "realtime_factor"}
 
@@ -78,15 +81,15 @@ def test_rc_car_assembles_with_motion_capture_noise_deterministically(tmp_path):
     assert 0.001 < spread < 0.005
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: on random trees a module turning or aligning next to "
-                   "docked neighbours wedges against them in the physics (the plan keeps centres w apart, cubes "
-                   "need more room to turn); issue 4 stays open for this")
-def test_a_random_tree_with_helpers_assembles(tmp_path):
-    p = plan(random_topology(10, 2), random_floor(10, 2, helpers=2), routes=True)
+@pytest.mark.parametrize("seed, noise", [(2, ()), (5, ("--pose-noise", "0.002", "--heading-noise", "0.01"))])
+def test_random_trees_with_helpers_assemble(tmp_path, seed, noise):
+    """Random trees: modules slide into places between docked neighbours, helpers push LEFT/RIGHT docks."""
+    p = plan(random_topology(10, seed), random_floor(10, seed, helpers=2), routes=True)
     assert any(s.helper is not None for s in p.choreography.schedule)
     (tmp_path / "plan.json").write_text(dumps(docs.plan_document(p)))
-    r = run(["simulate", "plan.json", "--log", "run.mcap", "--pose-noise", "0.001"], tmp_path)
+    r = run(["simulate", "plan.json", "--log", "run.mcap", "--seed", str(seed), *noise], tmp_path)
     assert r.rc == 0, r.err
+    assert json.loads(r.out)["success"] is True
     _assert_on_targets(json.loads((tmp_path / "plan.json").read_text()), read_run(tmp_path / "run.mcap"), 0.01)
 
 
@@ -143,3 +146,22 @@ def test_plot_draws_a_logged_run(tmp_path, kind):
     r = run(["plot", "run.mcap", "--kind", kind, "-o", f"{kind}.png"], tmp_path)
     assert r.rc == 0, r.err
     assert (tmp_path / f"{kind}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_ctrl_c_stops_the_run_cleanly_and_still_finalises_the_log(tmp_path):
+    _plan(tmp_path, "rc-car")
+    proc = subprocess.Popen([str(SMORES), "simulate", "plan.json", "--log", "run.mcap"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".run.mcap.*.tmp")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # the log is written to a temporary file until the run ends
+    time.sleep(1.0)  # inside the run (the RC car's takes about 6 s here)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1
+    report = json.loads(out)
+    assert report["success"] is False and report["interrupted"] is True
+    assert err.decode().count("\n") == 1 and "interrupted" in err.decode() and "Traceback" not in err.decode()
+    log = read_run(tmp_path / "run.mcap")  # finalised: summary, attachments and all
+    assert log.attachments["report.json"]["interrupted"] is True
+    assert any(e["kind"] == "failure" and "interrupted" in e["message"] for e in log.events)

@@ -14,7 +14,7 @@ from ..model import Connection, Floor, Poses, Topology
 from .schemas import check
 from .yaml_source import Source, parse_yaml
 
-__all__ = ["DEFAULT_MODULE_WIDTH", "read_text", "load_topology", "load_poses", "load_json"]
+__all__ = ["DEFAULT_MODULE_WIDTH", "read_text", "load_topology", "load_poses", "load_json", "load_fleet"]
 
 DEFAULT_MODULE_WIDTH = 0.08
 """w, metres: an SMORES-EP module is an 80 mm cube (Sec. 3)."""
@@ -100,6 +100,11 @@ def _reject_constant(name):
 
 _SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan"}
 """The schema of each document format, so a command that reads several formats checks each by its own."""
+
+
+def load_fleet(path: str) -> tuple[dict, Source]:
+    """Parse and schema-check a fleet YAML file (``modules: {id: {host, port}}``, ``mocap: {host, port}``)."""
+    return _load_yaml_file(path, "fleet")
 
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:

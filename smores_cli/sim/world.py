@@ -75,6 +75,8 @@ __all__ = [
     "CONNECTOR_FORCE",
     "BREAK_DISTANCE",
     "BREAK_ANGLE",
+    "EDGE_CHAMFER",
+    "SHELL_RELIEF",
 ]
 
 MODULE_MASS = 0.44  # kg, one SMORES-EP module
@@ -91,6 +93,9 @@ CONNECTOR_FORCE = 90.0  # N, what a pair of EP-Faces holds (Sec. 3)
 BREAK_DISTANCE = 0.012  # m, face centres pulled this far apart: the magnets let go
 BREAK_ANGLE = math.radians(20.0)  # rad, ... or twisted this far from opposed
 SOLVER_ITERATIONS = 10  # PyBullet's solver iterations per step
+EDGE_CHAMFER = 0.006  # m, 45-degree chamfer of the shell's four vertical edges (the real shell is rounded there)
+COLLISION_MARGIN = 0.0002  # m, Bullet's skin round a convex hull (its default would eat the relief below)
+SHELL_RELIEF = 0.001  # m, how far each side of the shell lies inside its face plane (the EP-Face plates stand out)
 
 _FACES = (Face.TOP, Face.LEFT, Face.BOTTOM, Face.RIGHT)  # index = Face.quarter
 _CUBE = -1  # a module is a single free body: its base
@@ -99,6 +104,15 @@ LEVEL_INERTIA = 1e3  # kg m^2, roll and pitch inertia: so large that nothing tip
 _PLANAR = (0, 1, 2, 7, 8, 12)  # columns of a read row: x, y, (z: replaced by theta), vx, vy, omega
 _COS_ACCEPT = math.cos(ACCEPT_ANGLE)
 _COS_BREAK = math.cos(BREAK_ANGLE)
+
+
+def _chamfered_box(width: float, chamfer: float) -> list:
+    """Vertices (m) of a cube of edge ``width`` whose vertical edges are cut at 45 degrees by ``chamfer``:
+    an octagonal prism, used as a convex hull.  Two modules whose corners meet slide off each other
+    instead of catching, as the real shell's rounded edges do."""
+    h, k = width / 2, width / 2 - chamfer
+    ring = [(h, k), (k, h), (-k, h), (-h, k), (-h, -k), (-k, -h), (k, -h), (h, -k)]
+    return [[x, y, z] for z in (-h, h) for x, y in ring]
 
 
 class PyBulletWorld:
@@ -219,7 +233,7 @@ class PyBulletWorld:
         """One free cube per module, created in id order (determinism); colours only with the viewer."""
         c, w = self._client, self._w
         gui = p.getConnectionInfo(c).get("connectionMethod") == p.GUI
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[w / 2] * 3, physicsClientId=c)
+        shape = p.createCollisionShape(p.GEOM_MESH, vertices=_chamfered_box(w - 2 * SHELL_RELIEF, EDGE_CHAMFER), physicsClientId=c)
         visuals = {}
         if gui:
             for helper, rgba in ((False, [0.55, 0.6, 0.7, 1]), (True, [0.95, 0.55, 0.15, 1])):
@@ -241,6 +255,7 @@ class PyBulletWorld:
                 baseVisualShapeIndex=visuals.get(bool(self._helper[i]), -1), basePosition=[x, y, w / 2],
                 baseOrientation=p.getQuaternionFromEuler([0, 0, th]), physicsClientId=c)
             p.changeDynamics(body, -1, lateralFriction=BODY_FRICTION, restitution=0.0, linearDamping=0.0,
+                             collisionMargin=COLLISION_MARGIN,
                              angularDamping=0.0, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
                              localInertiaDiagonal=[LEVEL_INERTIA, LEVEL_INERTIA, float(self._inertia[i])],
                              physicsClientId=c)

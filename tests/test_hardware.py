@@ -1,0 +1,218 @@
+"""`smores execute` against `smores emulate` on loopback: the same executive over UDP, and its safety rules."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from smores_cli import protocol
+from smores_cli.cli import main
+from smores_cli.emulator import Emulator
+from smores_cli.fleet import connection_key, start_poses
+from smores_cli.geometry import Face
+from smores_cli.hardware import execute_on_fleet
+from smores_cli.io import documents as docs
+from smores_cli.io.runlog import read_run
+
+from .test_cli import ENV, EXAMPLES, SMORES, run
+
+PAIR_TOPOLOGY = "name: pair\nmodules: [0, 1]\nconnections:\n  - {a: 1, face_a: BOTTOM, b: 0, face_b: TOP}\n"
+PAIR_POSES = "modules:\n  0: {x: 0.0, y: 0.0, theta: 0.0}\n  1: {x: 0.25, y: 0.1, theta: 0.0}\n"
+KEY = b"a shared key for the test fleet"
+
+
+def _wanted(plan_doc):
+    return {connection_key(a["module"], Face(a["face"]), a["to"], Face(a["to_face"]))
+            for g in plan_doc["groups"] for a in g["actions"]}
+
+
+def _held(report_or_state):
+    return {connection_key(c["a"], Face(c["face_a"]), c["b"], Face(c["face_b"])) for c in report_or_state["connections"]}
+
+
+def _pair(tmp_path):
+    (tmp_path / "t.yaml").write_text(PAIR_TOPOLOGY)
+    (tmp_path / "p.yaml").write_text(PAIR_POSES)
+    r = run(["plan", "t.yaml", "p.yaml", "-o", "plan.json"], tmp_path)
+    assert r.rc == 0, r.err
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    return docs.read_plan(doc), doc
+
+
+def _emulator(plan, **kw):
+    a = plan.assignment
+    emu = Emulator(start_poses(plan), helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width,
+                   **kw)
+    emu.start()
+    return emu
+
+
+def _wait_for(path, seconds=30.0):
+    deadline = time.monotonic() + seconds
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+def test_the_mobile_manipulator_assembles_through_loss_and_latency(tmp_path):
+    """10 % of the datagrams lost and 20 ms latency, both ways: the paper's Task 1 still assembles."""
+    task = EXAMPLES / "mobile-manipulator"
+    assert run(["plan", str(task / "topology.yaml"), str(task / "poses.yaml"), "-o", "plan.json"], tmp_path).rc == 0
+    emulate = subprocess.Popen([str(SMORES), "emulate", str(task / "poses.yaml"), "--fleet-out", "fleet.yaml",
+                                "--state-out", "state.json", "--loss", "0.1", "--latency", "0.02", "--seed", "4"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    try:
+        _wait_for(tmp_path / "fleet.yaml")
+        r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"], tmp_path)
+    finally:
+        emulate.send_signal(signal.SIGINT)
+        out, err = emulate.communicate(timeout=10)
+    assert r.rc == 0, r.err
+    assert emulate.returncode == 0 and out == b""
+    plan_doc = json.loads((tmp_path / "plan.json").read_text())
+    report = json.loads(r.out)
+    assert report["format"] == "smores.report/1" and report["world"] == "udp" and report["success"] is True
+    assert _held(report) == _wanted(plan_doc)
+    state = json.loads((tmp_path / "state.json").read_text())  # what the modules themselves hold
+    assert _held(state) == _wanted(plan_doc)
+    for m, t in plan_doc["targets"].items():
+        assert np.hypot(state["poses"][m]["x"] - t["x"], state["poses"][m]["y"] - t["y"]) < 0.008, m
+    log = read_run(tmp_path / "run.mcap")  # the same channels as smores simulate
+    assert set(log.poses) == set(start_poses(docs.read_plan(plan_doc)))
+    assert [e["kind"] for e in log.events].count("docked") == len(_wanted(plan_doc))
+    assert log.attachments["report.json"]["success"] is True
+
+
+def test_garbage_unsigned_and_replayed_datagrams_change_nothing(tmp_path):
+    """With a key: 2000 garbage datagrams, unsigned commands and a replayed signed one at the modules' ports
+    during a run are all dropped; the pair still docks, on target."""
+    plan, doc = _pair(tmp_path)
+    emu = _emulator(plan, key=KEY)
+    ports = [(v["host"], v["port"]) for v in emu.fleet_doc["modules"].values()]
+    port_1 = (emu.fleet_doc["modules"][1]["host"], emu.fleet_doc["modules"][1]["port"])
+    rng = np.random.default_rng(7)
+    sent = []
+
+    def blast():
+        import socket
+
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            time.sleep(1.0)
+            for i in range(2000):
+                kind = i % 4
+                if kind == 0:
+                    data = rng.bytes(int(rng.integers(0, 80)))
+                elif kind == 1:  # a valid-looking, unsigned command to drive off at full speed
+                    data = protocol.encode("1", 10**6 + i, protocol.Wheel(8.0, 8.0))
+                elif kind == 2:  # signed, but replaying an early sequence number
+                    data = protocol.encode("1", 1, protocol.Wheel(8.0, -8.0), key=KEY)
+                else:  # a signed datagram with one bit flipped
+                    raw = bytearray(protocol.encode("1", 10**6 + i, protocol.Wheel(8.0, 8.0), key=KEY))
+                    raw[int(rng.integers(0, len(raw)))] ^= 1 << int(rng.integers(0, 8))
+                    data = bytes(raw)
+                s.sendto(data, ports[i % len(ports)] if kind == 0 else port_1)
+                sent.append(len(data))
+                if i % 100 == 0:
+                    time.sleep(0.05)
+
+    thread = threading.Thread(target=blast)
+    try:
+        thread.start()
+        report = execute_on_fleet(plan, doc, emu.fleet_doc, key=KEY, log_path=tmp_path / "run.mcap")
+        thread.join()
+    finally:
+        state = emu.stop()
+    assert len(sent) == 2000
+    assert report["success"] is True, report["message"]
+    assert _held(report) == _held(state) == _wanted(doc)
+    dropped = emu.stats["dropped"]
+    assert sum(dropped.values()) >= 2000 and dropped.get("auth", 0) >= 500 and dropped.get("replay", 0) >= 1
+    t = doc["targets"]["1"]
+    assert np.hypot(state["poses"][1]["x"] - t["x"], state["poses"][1]["y"] - t["y"]) < 0.006
+
+
+@pytest.mark.parametrize("what", ["answers", "mocap"])
+def test_a_module_that_goes_silent_stops_the_fleet_fast(tmp_path, what):
+    """A module that stops answering (or that motion capture loses) for more than 200-300 ms: every module
+    is stopped (stop burst), the failure logged, the log finalised, and the run ends well within 5 s."""
+    plan, doc = _pair(tmp_path)
+    emu = _emulator(plan)
+    result = {}
+
+    def host():
+        result["report"] = execute_on_fleet(plan, doc, emu.fleet_doc, log_path=tmp_path / "run.mcap")
+        result["done"] = time.monotonic()
+
+    thread = threading.Thread(target=host)
+    try:
+        thread.start()
+        time.sleep(3.0)  # module 1 is on its way
+        assert any(abs(v) > 0 for v, _ in emu.fleet.cmd.values())
+        emu.silence(1, answers=what == "answers", mocap=what == "mocap")
+        silenced = time.monotonic()
+        thread.join(timeout=10)
+        assert not thread.is_alive()
+        stopped = time.monotonic()
+        assert all(c == (0.0, 0.0) for c in emu.fleet.cmd.values())  # the burst, not only the 250 ms watchdog
+    finally:
+        emu.stop()
+    report = result["report"]
+    assert report["success"] is False
+    assert ("stopped answering" if what == "answers" else "motion capture lost") in report["message"]
+    assert "module 1" in report["message"]
+    assert result["done"] - silenced < 2.0 and stopped - silenced < 5.0
+    log = read_run(tmp_path / "run.mcap")
+    assert any(e["kind"] == "failure" and "module 1" in e["message"] for e in log.events)
+    assert log.attachments["report.json"]["success"] is False
+
+
+def test_execute_through_the_cli_reports_failures_in_one_line(tmp_path):
+    plan, doc = _pair(tmp_path)
+    emu = _emulator(plan, key=KEY)
+    try:
+        (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(emu.fleet_doc))
+        (tmp_path / "bad-key").write_text("not the fleet's key\n")
+        result = CliRunner().invoke(main, ["execute", str(tmp_path / "plan.json"), "--fleet",
+                                           str(tmp_path / "fleet.yaml"), "--key-file", str(tmp_path / "bad-key")])
+    finally:
+        emu.stop()
+    assert result.exit_code == 1 and result.stdout == ""
+    assert result.stderr.startswith("smores: error: ") and result.stderr.count("\n") == 1
+    assert "did not come up" in result.stderr
+    (tmp_path / "short.yaml").write_text("modules: {0: {host: 127.0.0.1, port: 9}}\nmocap: {host: 127.0.0.1, port: 9}\n")
+    r = run(["execute", "plan.json", "--fleet", "short.yaml"], tmp_path)
+    assert r.rc == 1 and "short.yaml" in r.err and "no module 1" in r.err and r.err.count("\n") == 1
+    (tmp_path / "broken.yaml").write_text("modules: {0: {host: 127.0.0.1, port: 99999}}\nmocap: {host: h, port: 9}\n")
+    r = run(["execute", "plan.json", "--fleet", "broken.yaml"], tmp_path)
+    assert r.rc == 1 and "broken.yaml:1" in r.err and "port" in r.err and "Traceback" not in r.err
+
+
+def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
+    plan, doc = _pair(tmp_path)
+    emu = _emulator(plan)
+    try:
+        (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(emu.fleet_doc))
+        proc = subprocess.Popen([str(SMORES), "execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+        deadline = time.monotonic() + 30
+        while not any(abs(v) > 0 for v, _ in emu.fleet.cmd.values()):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=10)
+        assert all(c == (0.0, 0.0) for c in emu.fleet.cmd.values())
+    finally:
+        emu.stop()
+    assert proc.returncode == 1
+    report = json.loads(out)
+    assert report["interrupted"] is True and report["success"] is False
+    assert err.decode().count("\n") == 1 and "Traceback" not in err.decode()
+    assert read_run(tmp_path / "run.mcap").attachments["report.json"]["interrupted"] is True
