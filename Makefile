@@ -45,6 +45,7 @@ bench: install
 	$(BIN)/python bench/bench_sim.py --assemble
 	$(BIN)/python bench/bench_protocol.py
 	$(BIN)/python bench/bench_execute.py
+	$(BIN)/python bench/bench_mapping.py
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

@@ -270,6 +270,38 @@ def plan(topology, poses, spanning_tree, routing, output):
 
 
 @main.command()
+@click.argument("initial", type=input_path)
+@click.argument("goal", type=input_path)
+@click.option("--poses", type=input_path, default=None,
+              help="Where the initial structure stands (one module's pose under modules:) and the helpers.")
+@output_option
+def reconfigure(initial, goal, poses, output):
+    """Plan a parallel reconfiguration INITIAL -> GOAL (Sec. 6.4) -> smores.plan/1 with its undocks.
+
+    INITIAL's module ids are the physical ids; GOAL has as many modules.  The mapping keeps as many
+    connections as it can; the rest are undocked first, then the goal is assembled in parallel
+    (Algorithm 2) skipping the kept connections.
+    """
+    from .reconfiguration import reconfigure as reconfigure_core
+
+    g_i, isrc = load_topology(initial)
+    g_g, gsrc = load_topology(goal)
+    for t, src in ((g_i, isrc), (g_g, gsrc)):  # each file's own errors name it
+        _core(validate_core, t, sources={"topology": src})
+    anchor, helpers, psrc = None, None, None
+    if poses is not None:
+        floor, psrc = load_poses(poses)
+        if len(floor.modules) != 1 or floor.modules.ids[0] not in g_i.modules:
+            raise InputError(f"expected the pose of one module of {isrc.file} under modules:, found "
+                             f"{len(floor.modules)}", file=psrc.file, field="modules",
+                             line=psrc.line_of("modules"), expected="one module of the initial topology")
+        anchor, helpers = (floor.modules.ids[0], floor.modules.array[0]), floor.helpers
+    sources = {"topology": isrc} | ({"poses": psrc} if psrc else {})
+    result = _core(reconfigure_core, g_i, g_g, anchor, helpers, sources=sources)
+    _emit(docs.reconfiguration_document(result), output)
+
+
+@main.command()
 @click.argument("plan_file", metavar="PLAN", type=input_path)
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")

@@ -26,13 +26,15 @@ control method for an autonomous mobile robot.  ICRA.
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
 
 from .geometry import relative, wrap_angle
 
-__all__ = ["Reference", "reference", "track", "adjust", "adjust_clear", "aligned", "clip", "side_offset"]
+__all__ = ["Reference", "reference", "RouteCursor", "track", "adjust", "adjust_clear", "aligned", "clip",
+           "side_offset"]
 
 K_ADJUST = (2.0, 1.0)  # Eq. 6: K = diag(2, 1) (1/s)
 _SIN_FLOOR = 0.05  # |sin theta'| used below this in Eq. 6's inverse (the law is singular at theta' = 0)
@@ -70,6 +72,40 @@ def reference(rows: np.ndarray, t: float) -> Reference:
     return Reference(x, y, th, vx * math.cos(th) + vy * math.sin(th), (b[3] - a[3]) / span)
 
 
+class RouteCursor:
+    """:func:`reference` of one route at non-decreasing times in amortised constant time (40 Hz loops).
+
+    ``at(t)`` equals ``reference(rows, t)`` for any ``t``; going back in time costs a binary search.
+    """
+
+    __slots__ = ("_t", "_x", "_y", "_th", "_i")
+
+    def __init__(self, rows: np.ndarray):
+        rows = np.asarray(rows, dtype=float)
+        self._t, self._x, self._y, self._th = (rows[:, k].tolist() for k in range(4))
+        self._i = 0
+
+    def at(self, t: float) -> Reference:
+        times, x, y, th = self._t, self._x, self._y, self._th
+        if t <= times[0] or len(times) == 1:
+            return Reference(x[0], y[0], th[0], 0.0, 0.0)
+        if t >= times[-1]:
+            return Reference(x[-1], y[-1], th[-1], 0.0, 0.0)
+        i = self._i
+        if times[i] > t:
+            i = bisect.bisect_right(times, t) - 1
+        while times[i + 1] <= t:
+            i += 1
+        self._i = i
+        span = times[i + 1] - times[i]
+        if span <= 0:
+            return Reference(x[i + 1], y[i + 1], th[i + 1], 0.0, 0.0)
+        s = (t - times[i]) / span
+        dx, dy, dth = x[i + 1] - x[i], y[i + 1] - y[i], th[i + 1] - th[i]
+        h = th[i] + s * dth
+        return Reference(x[i] + s * dx, y[i] + s * dy, h, (dx * math.cos(h) + dy * math.sin(h)) / span, dth / span)
+
+
 def clip(v: float, omega: float, max_speed: float, max_turn_rate: float) -> tuple:
     """``(v, omega)`` within the kinematic limits (m/s, rad/s)."""
     return max(-max_speed, min(max_speed, v)), max(-max_turn_rate, min(max_turn_rate, omega))
@@ -87,7 +123,7 @@ def track(pose, ref: Reference, gains=(3.0, 2000.0, 4.0)) -> tuple:
     c, s = math.cos(th), math.sin(th)
     dx, dy = ref.x - x, ref.y - y
     ex, ey = c * dx + s * dy, -s * dx + c * dy
-    eth = float(wrap_angle(ref.theta - th))
+    eth = math.remainder(ref.theta - th, 2 * math.pi)
     kx, ky, kth = gains
     return ref.v * math.cos(eth) + kx * ex, ref.omega + ref.v * ky * ey + kth * math.sin(eth)
 

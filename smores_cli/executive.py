@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import Reference, adjust_clear, aligned, clip, reference, side_offset, track
+from .control import Reference, RouteCursor, adjust_clear, aligned, clip, reference, side_offset, track
 from .errors import ExecutionError, InputError
 from .fleet import connection_key, wheel_speeds
 from .geometry import Face, fit_rigid
@@ -119,6 +119,7 @@ class _Runner:
         self.kin = chor.kinematics
         self.width = plan.assignment.unfolding.topology.module_width
         self.routes = {e: np.asarray(r, dtype=float) for e, r in chor.routes.items()}
+        self.cursors = {e: RouteCursor(r) for e, r in self.routes.items()}
         self.actions = {a.module: a for g in plan.groups for a in g.actions}
         self.sched = {s.module: s for s in chor.schedule}
         self.records = {m: ActionRecord(m, self.actions[m].to, self.sched[m].helper) for m in self.actions}
@@ -442,9 +443,9 @@ class _Runner:
             q = poses.get(e)
             if q is None:
                 continue
-            new = np.array([q[0], q[1], math.cos(q[2]), math.sin(q[2])])
+            new = (q[0], q[1], math.cos(q[2]), math.sin(q[2]))
             old = self.settled.get(e)
-            self.settled[e] = new if old is None else old + SETTLE_RATE * (new - old)
+            self.settled[e] = new if old is None else tuple(o + SETTLE_RATE * (n - o) for o, n in zip(old, new))
 
     def _finished(self) -> bool:
         return len(self.docked) - 1 == len(self.actions) and self.next_step >= len(self.steps) and not self.busy
@@ -474,7 +475,7 @@ class _Runner:
             return 0.0, 0.0
         if e not in self.routes:
             return 0.0, 0.0
-        ref = reference(self.routes[e], self.tau)
+        ref = self.cursors[e].at(self.tau)
         if e in self.frame:
             ref.x, ref.y, ref.theta = self._moved(e, (ref.x, ref.y, ref.theta))  # v and omega unchanged
         v, om = track(pose, ref)

@@ -384,8 +384,11 @@ def _dec_state(p: bytes) -> State:
     a, b, c, d, energised, connected, battery, last_seq = _STATE.unpack(p)
     if not _finite(a, b, c, d, battery) or (energised | connected) > 0x0F:
         raise BadDatagram("payload", "non-finite value or bad face mask in State")
-    return State((a, b, c, d), _MASK_FACES[energised], _MASK_FACES[connected], battery,
-                 last_seq)
+    state = object.__new__(State)  # the fields are already what __post_init__ makes of them (hot path)
+    for name, value in (("dofs", (a, b, c, d)), ("energised", _MASK_FACES[energised]),
+                        ("connected", _MASK_FACES[connected]), ("battery", battery), ("last_seq", last_seq)):
+        object.__setattr__(state, name, value)
+    return state
 
 
 def _dec_heartbeat(p: bytes) -> Heartbeat:

@@ -22,12 +22,17 @@ from .model import Action, Assignment, Group
 __all__ = ["sequence"]
 
 
-def sequence(assignment: Assignment) -> tuple:
+def sequence(assignment: Assignment, skip=frozenset(), require_helpers: bool = True) -> tuple:
     """Algorithm 2 with the root split and helper allocation.
 
     Parameters
     ----------
     assignment : Assignment
+    skip : set
+        Targets whose connection to their parent exists already (a reconfiguration's kept connections,
+        Sec. 6.4): no action for them.
+    require_helpers : bool
+        Refuse LEFT/RIGHT docks without declared helpers; else they get ``helper=None``.
 
     Returns
     -------
@@ -44,7 +49,8 @@ def sequence(assignment: Assignment) -> tuple:
     helpers = assignment.floor.helpers.ids
     by_depth = {}
     for v in tree.order[1:]:
-        by_depth.setdefault(tree.depth[v], []).append(v)
+        if v not in skip:
+            by_depth.setdefault(tree.depth[v], []).append(v)
     batches = []
     for d in sorted(by_depth):
         targets = by_depth[d]
@@ -53,8 +59,8 @@ def sequence(assignment: Assignment) -> tuple:
             batches += [(d, sides), (d, [v for v in targets if not tree.parent_face[v].is_side])]
         else:
             batches.append((d, targets))
-    needing = [v for v in tree.order[1:] if tree.face[v].is_side]
-    if needing and not helpers:
+    needing = [v for v in tree.order[1:] if tree.face[v].is_side and v not in skip]
+    if needing and not helpers and require_helpers:
         shown = ", ".join(f"({f[v]!r}, {tree.face[v].value}, {f[tree.parent[v]]!r}, {tree.parent_face[v].value})"
                           for v in needing[:5])
         more = f" and {len(needing) - 5} more" if len(needing) > 5 else ""
@@ -68,7 +74,7 @@ def sequence(assignment: Assignment) -> tuple:
         actions, k = [], 0
         for v in targets:
             helper = None
-            if tree.face[v].is_side:
+            if tree.face[v].is_side and helpers:
                 helper, k = helpers[k % len(helpers)], k + 1
             actions.append(Action(module=f[v], face=tree.face[v], to=f[tree.parent[v]],
                                   to_face=tree.parent_face[v], helper=helper))

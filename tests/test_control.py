@@ -4,8 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from smores_cli.control import adjust, aligned, reference, side_offset, track
+from smores_cli.control import RouteCursor, adjust, aligned, reference, side_offset, track
 
 
 def _drive(pose, v, om, dt):
@@ -139,3 +141,15 @@ def test_side_offset_of_a_left_right_dock_is_along_x():
     stage = (0.0, -0.1)  # a LEFT dock: the lane runs along y', x' is lateral
     assert side_offset(goal, "x", stage, [(W, -0.05, 0.0)], W, margin=0.001) == pytest.approx(-0.001)
     assert side_offset(goal, "y", stage, [(W, -0.05, 0.0)], W) == 0.0  # along y' it is no wall
+
+
+@given(st.lists(st.tuples(st.floats(0, 5), st.floats(-1, 1), st.floats(-1, 1), st.floats(-4, 4)), min_size=1,
+                max_size=8),
+       st.lists(st.floats(-1, 7), min_size=1, max_size=30))
+def test_a_route_cursor_gives_the_references_of_the_route(rows, times):
+    rows = sorted(rows)  # non-decreasing times; equal times are zero-length segments
+    route = np.array(rows, dtype=float)
+    cursor = RouteCursor(route)
+    for t in sorted(times) + times:  # forwards, then in any order
+        a, b = cursor.at(t), reference(route, t)
+        assert (a.x, a.y, a.theta, a.v, a.omega) == pytest.approx((b.x, b.y, b.theta, b.v, b.omega), abs=1e-9)

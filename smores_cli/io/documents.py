@@ -25,7 +25,7 @@ from ..validation import check_structure
 __all__ = [
     "UNFOLDED", "ASSIGNED", "PLAN", "REPORT",
     "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
-    "check_document", "report_document",
+    "check_document", "report_document", "reconfiguration_document",
     "read_unfolding", "read_assignment", "read_plan",
 ]
 
@@ -134,6 +134,21 @@ def plan_document(p: Plan) -> dict:
         doc["schedule"] = [_scheduled(s) for s in c.schedule]
         doc["routes"] = {str(e): [[round(float(v), ROUND) for v in row] for row in rows]
                          for e, rows in c.routes.items()}
+    return doc
+
+
+def reconfiguration_document(r) -> dict:
+    """``smores.plan/1`` of a reconfiguration (Sec. 6.4): the assembly plan of the goal (``topology``; its
+    ``groups`` skip the kept connections) plus ``mapping`` (f: initial id -> goal id), ``mapping_exact``
+    (whether f is proven to keep the most connections), ``kept`` (their number), ``initial_connections``
+    (G_i, physical ids) and ``undock`` (run before every dock)."""
+    doc = plan_document(r.plan)
+    doc["mapping"] = {str(p): g for p, g in r.mapping.f.items()}
+    doc["mapping_exact"] = r.mapping.exact
+    doc["kept"] = len(r.mapping.kept)
+    doc["initial_connections"] = [_connection(c) for c in r.initial.connections]
+    doc["undock"] = [{"module": u.module, "face": u.face.value, "to": u.to, "to_face": u.to_face.value}
+                     for u in r.undock]
     return doc
 
 

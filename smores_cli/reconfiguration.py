@@ -1,0 +1,159 @@
+"""Parallel reconfiguration between two topologies (Sec. 6.4).
+
+A reconfiguration from an initial configuration G_i to a goal G_g (Liu et
+al. 2019) is sped up by the assembly framework: with a mapping
+f: V_i -> V_g (:mod:`smores_cli.mapping`, as many connections kept as
+possible), every initial connection that is not kept is undocked first, so
+that the modules concerned are free; then the goal is assembled in parallel
+with Algorithm 2, the goal topology as target and f^-1 as the assignment,
+skipping the connections that are kept.
+
+Where things are.  The initial structure lies unfolded on the floor (Eq. 2
+from its root, Algorithm 1), placed by an anchor pose of one of its modules
+(the origin by default).  The module that plays the goal's root m_tau =
+f^-1(tau_g) keeps its pose, and the goal is unfolded from it: the modules
+joined to it by kept connections are then already on their targets (a kept
+connection keeps its faces, so Eq. 2 places its two ends alike in both
+unfoldings), and only undocked modules move.
+
+References
+----------
+Liu, C., Whitzer, M., Yim, M. (2019). A distributed reconfiguration planning
+algorithm for modular robots.  IEEE Robotics and Automation Letters 4(4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fleet import connection_key
+from .geometry import Face, compose
+from .mapping import Mapping, best_mapping
+from .model import Assignment, Floor, Plan, Poses, Topology, id_key
+from .sequencing import sequence
+from .validation import validate
+
+__all__ = ["Undock", "Reconfiguration", "reconfigure", "apply_actions"]
+
+
+@dataclass(frozen=True)
+class Undock:
+    """Undocking action: ``module`` releases its ``face`` from ``to``'s ``to_face`` (physical ids)."""
+
+    module: object
+    face: Face
+    to: object
+    to_face: Face
+
+
+@dataclass(frozen=True)
+class Reconfiguration:
+    """Result of :func:`reconfigure`.
+
+    Attributes
+    ----------
+    initial : Topology
+        G_i, physical ids.
+    mapping : Mapping
+        f: V_i -> V_g and the initial connections it keeps.
+    undock : tuple of Undock
+        The initial connections that are not kept, in G_i's file order: run first.
+    plan : Plan
+        The assembly of G_g: its assignment is f^-1 with targets placed on the
+        structure (floor: the unfolded initial structure, and the helpers), its
+        groups Algorithm 2's docks with the kept connections skipped.
+    """
+
+    initial: Topology
+    mapping: Mapping
+    undock: tuple
+    plan: Plan
+
+
+def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses | None = None,
+                exact_limit: int | None = None) -> Reconfiguration:
+    """Plan the parallel reconfiguration G_i -> G_g (Sec. 6.4), without routes.
+
+    Parameters
+    ----------
+    initial, goal : Topology
+        G_i (its ids are the physical ids) and G_g, with as many modules.
+    anchor : tuple, optional
+        ``(module, (x, y, theta))``: where one module of the initial structure
+        stands (m, rad); the structure lies unfolded around it.  Default: its
+        root at the origin.
+    helpers : Poses, optional
+        Helping modules (Sec. 5.3.3) for LEFT/RIGHT docks (without any, such docks have no helper).
+    exact_limit : int, optional
+        Passed to :func:`smores_cli.mapping.best_mapping`.
+
+    Raises
+    ------
+    InputError
+        If either topology is invalid or their module counts differ.
+    """
+    u_i, u_g = validate(initial), validate(goal)
+    kw = {} if exact_limit is None else {"exact_limit": exact_limit}
+    m = best_mapping(u_i.topology, u_g.topology, **kw)
+    start = _placed(u_i, anchor)
+    inverse = {g: p for p, g in m.f.items()}
+    root = inverse[u_g.root]
+    local = u_g.poses()
+    world = compose(start[root], local.array)
+    targets = {inverse[v]: world[i] for i, v in enumerate(local.ids)}
+    ids = tuple(sorted(start, key=id_key))
+    cost = float(sum(np.hypot(*(targets[p][:2] - start[p][:2])) for p in ids))
+    floor = Floor(modules=Poses(ids, np.array([start[p] for p in ids])),
+                  helpers=helpers if helpers is not None else Poses((), np.zeros((0, 3))))
+    assignment = Assignment(unfolding=u_g, floor=floor, root_module=root,
+                            mapping={v: inverse[v] for v in u_g.topology.modules}, cost=cost,
+                            targets=Poses(ids, np.array([targets[p] for p in ids])))
+    kept = {connection_key(m.f[c.a], c.face_a, m.f[c.b], c.face_b) for c in m.kept}
+    tree = u_g.tree
+    skip = frozenset(v for v in tree.order[1:]
+                     if connection_key(v, tree.face[v], tree.parent[v], tree.parent_face[v]) in kept)
+    groups = sequence(assignment, skip, require_helpers=False)  # helpers matter once routed
+    kept_set = set(m.kept)
+    undock = tuple(Undock(c.a, c.face_a, c.b, c.face_b) for c in u_i.topology.connections if c not in kept_set)
+    return Reconfiguration(initial=u_i.topology, mapping=m, undock=undock,
+                           plan=Plan(assignment=assignment, groups=groups))
+
+
+def _placed(u, anchor) -> dict:
+    """``module -> (x, y, theta)``: the unfolded structure placed by ``anchor`` (see :func:`reconfigure`)."""
+    local = u.poses()
+    index = {v: i for i, v in enumerate(local.ids)}
+    if anchor is None:
+        base = np.zeros(3)
+    else:
+        module, pose = anchor
+        # the frame that puts ``module``'s unfolded pose at ``pose``: pose = base o local[module]
+        lx, ly, lt = local.array[index[module]]
+        th = float(pose[2]) - lt
+        c, s = np.cos(th), np.sin(th)
+        base = np.array([pose[0] - (c * lx - s * ly), pose[1] - (s * lx + c * ly), th])
+    world = compose(base, local.array)
+    return {v: world[index[v]] for v in local.ids}
+
+
+def apply_actions(connections, undock, groups) -> set:
+    """The connections after running ``undock`` then the docks of ``groups`` on ``connections``.
+
+    Every item is a :func:`~smores_cli.fleet.connection_key`; raises ``ValueError`` when an undock
+    names a connection that is not there or a dock uses a face that is taken (an inconsistent plan).
+    """
+    held = {connection_key(*c) for c in connections}
+    for u in undock:
+        key = connection_key(u.module, u.face, u.to, u.to_face)
+        if key not in held:
+            raise ValueError(f"undock of a connection that is not there: {key}")
+        held.discard(key)
+    for g in groups:
+        for a in g.actions:
+            used = {(k[0], k[1]) for k in held} | {(k[2], k[3]) for k in held}
+            if (a.module, a.face) in used or (a.to, a.to_face) in used:
+                raise ValueError(f"dock onto a face in use: {a}")
+            held.add(connection_key(a.module, a.face, a.to, a.to_face))
+    return held
