@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 import enum
+import functools
 import hashlib
 import hmac
 import math
@@ -219,6 +220,7 @@ def _mask(faces) -> int:
     return sum(1 << f.quarter for f in faces)
 
 
+@functools.lru_cache(maxsize=4096)  # a fleet's few ids, encoded at 40 Hz each
 def _id_bytes(text, what: str, allow_empty: bool) -> bytes:
     if not isinstance(text, str):
         raise TypeError(f"{what} must be str, not {type(text).__name__}")
