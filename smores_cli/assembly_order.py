@@ -405,7 +405,7 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
         for n in flood(grid, seeds, unheld, outside):
             recheck |= interest.pop(n, set())
         p = act[m].to
-        if p != root:
+        if p != root and p in act:  # modules in place from the start (a reconfiguration) stay
             left[p] -= 1
             if left[p] == 0:
                 recheck.add(p)

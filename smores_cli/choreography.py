@@ -81,6 +81,8 @@ class _Planner:
         self.target[self.root] = np.zeros(3)
         self.helpers = sorted(a.floor.helpers.ids, key=id_key)
         self.actions = {act.module: act for g in plan.groups for act in g.actions}
+        # modules without an action are in place from the start, like the root (a reconfiguration's kept part)
+        self.in_place = {m for m in a.floor.modules.ids if m != self.root and m not in self.actions}
         self.group_of = {act.module: i for i, g in enumerate(plan.groups) for act in g.actions}
         pts = np.array([p[:2] for p in list(self.init.values()) + list(self.target.values())])
         lo = np.floor(pts.min(axis=0) / kin.cell).astype(int) - _MARGIN
@@ -112,8 +114,10 @@ class _Planner:
             self.phase_nodes[v][pv].add(base + i)
         self.res = Reservations(grid.size, len(tokens))
         root_nodes = set(grid.near(0.0, 0.0, self.r))
+        for m in self.in_place:
+            root_nodes |= set(grid.near(self.target[m][0], self.target[m][1], self.r))
         self.res.add_structure(root_nodes, 0)
-        starts = {e: p for e, p in self.init.items() if e != self.root}
+        starts = {e: p for e, p in self.init.items() if e != self.root and e not in self.in_place}
         tracks, nodes, t_join = join_grid(starts, grid, kin, w, root_nodes)
         self.k_join = math.ceil(t_join / self.tau - 1e-9)
         self.ent = {}
@@ -512,14 +516,15 @@ class _Planner:
     # -- all of it ----------------------------------------------------------------------------------------
     def run(self) -> Choreography:
         self.prepare()
-        self.docked = {self.root: 0.0}
+        self.docked = {self.root: 0.0} | {m: 0.0 for m in self.in_place}
         timing = {}
         for i, m in enumerate(self.order.order):
             timing[m] = self.dock(m)
             if self.progress is not None:
                 self.progress(i + 1, len(self.order.order))
         a = self.plan.assignment
-        routes = {e: self.world_route(e, np.zeros((1, 4)) if e == self.root else self.ent[e].track.array())
+        routes = {e: self.world_route(e, np.zeros((1, 4)) if e == self.root or e in self.in_place
+                                      else self.ent[e].track.array())
                   for e in list(a.floor.modules.ids) + list(a.floor.helpers.ids)}
         schedule = tuple(timing[act.module] for g in self.plan.groups for act in g.actions)
         makespan = max((s.docked for s in schedule), default=0.0)

@@ -273,9 +273,11 @@ def plan(topology, poses, spanning_tree, routing, output):
 @click.argument("initial", type=input_path)
 @click.argument("goal", type=input_path)
 @click.option("--poses", type=input_path, default=None,
-              help="Where the initial structure stands (one module's pose under modules:) and the helpers.")
+              help="Where the initial structure stands (one module's pose under modules:) and the helpers; "
+                   "with it the plan is routed and scheduled.")
+@routing_options
 @output_option
-def reconfigure(initial, goal, poses, output):
+def reconfigure(initial, goal, poses, routing, output):
     """Plan a parallel reconfiguration INITIAL -> GOAL (Sec. 6.4) -> smores.plan/1 with its undocks.
 
     INITIAL's module ids are the physical ids; GOAL has as many modules.  The mapping keeps as many
@@ -297,7 +299,8 @@ def reconfigure(initial, goal, poses, output):
                              line=psrc.line_of("modules"), expected="one module of the initial topology")
         anchor, helpers = (floor.modules.ids[0], floor.modules.array[0]), floor.helpers
     sources = {"topology": isrc} | ({"poses": psrc} if psrc else {})
-    result = _core(reconfigure_core, g_i, g_g, anchor, helpers, sources=sources)
+    routing = routing if poses is not None else {**routing, "routes": False}
+    result = _core(reconfigure_core, g_i, g_g, anchor, helpers, sources=sources, **routing)
     _emit(docs.reconfiguration_document(result), output)
 
 

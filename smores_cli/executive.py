@@ -111,7 +111,7 @@ class _Step:
 
 
 class _Runner:
-    def __init__(self, plan: Plan, fleet, log, max_time: float, retries: int, progress):
+    def __init__(self, plan: Plan, fleet, log, max_time: float, retries: int, progress, initial=(), undock=()):
         require_routes(plan)
         chor = plan.choreography
         self.plan, self.fleet, self.log, self.max_time, self.retries = plan, fleet, log, max_time, retries
@@ -128,8 +128,12 @@ class _Runner:
         sides = {m for m, a in self.actions.items() if a.to == root and a.to_face.is_side}
         self.deps = {m: ({a.to} - {root}) | (sides if a.to == root and not a.to_face.is_side else set())
                      for m, a in self.actions.items()}
-        self.docked: set = {root}
-        self.structure: set = {root}
+        self.in_place = in_place = {m for m in a.floor.modules.ids if m != root and m not in self.actions}
+        self.docked: set = {root} | in_place
+        self.structure: set = {root} | in_place
+        self.undock = [connection_key(*c) for c in undock]
+        self.kept = {connection_key(*c) for c in initial} - set(self.undock)
+        self.undock_since = None
         self.poses: dict = {}  # the latest motion-capture poses
         self.settled: dict = {}  # structure entity -> averaged measured (x, y, cos theta, sin theta)
         self.targets = {m: np.asarray(a.targets.pose(m), dtype=float) for m in a.targets.ids}
@@ -140,7 +144,8 @@ class _Runner:
         self.tau = 0.0
         # at equal times (the plan makes a dependency's dock end when its dependent's approach begins)
         # docks are confirmed before gates are looked at
-        self.steps = sorted(self._checkpoints(), key=lambda s: (round(s.tau, 6), s.order, id_key(s.who)))
+        steps = [_Step(0.0, -1, "undock", key[0], key) for key in self.undock] + list(self._checkpoints())
+        self.steps = sorted(steps, key=lambda s: (round(s.tau, 6), s.order, id_key(s.who)))
         self.next_step = 0
 
     # -- the plan's checkpoints -----------------------------------------------------------------------
@@ -233,6 +238,8 @@ class _Runner:
         """Run a checkpoint; True when it is done (a manoeuvre it starts then holds the clock), False to
         look again next tick (a gate)."""
         kind, who, m = step.kind, step.who, step.action
+        if kind == "undock":
+            return self._undock(m)
         a, rec = self.actions[m], self.records[m]
         if kind == "start":
             rec.start = self.fleet.time()
@@ -268,6 +275,22 @@ class _Runner:
             return True
         raise AssertionError(kind)  # pragma: no cover
 
+    def _undock(self, key):
+        """Release an initial connection (both faces); True once the world no longer holds it."""
+        now = self.fleet.time()
+        if self.undock_since is None:
+            self.undock_since = now
+            for a, fa, b, fb in self.undock:
+                self.fleet.set_connector(a, fa, False)
+                self.fleet.set_connector(b, fb, False)
+                self._event("undock", a, f"undock: module {a} ({fa.value}) from {b} ({fb.value})")
+        if key not in self.fleet.connections():
+            return True
+        if now - self.undock_since > CONFIRM_WAIT:
+            self.failed = f"the connection {key[0]} {key[1].value} - {key[2]} {key[3].value} did not undock"
+            self._event("failure", key[0], "failure: " + self.failed, level=4)
+        return False
+
     def _confirm(self, who, m, key, what):
         if key in self.fleet.connections():
             self._connected(who, m, what)
@@ -286,7 +309,7 @@ class _Runner:
             a = self.actions[m]
             self._event("docked", m, f"docked: module {m} to {a.to} ({a.face.value}-{a.to_face.value})")
             if self.progress is not None:
-                self.progress(len(self.docked) - 1, len(self.actions))
+                self.progress(len(self.docked) - 1 - len(self.in_place), len(self.actions))
         else:
             self._event("pickup", who, f"pickup: helper {who} holds module {m}")
 
@@ -448,7 +471,8 @@ class _Runner:
             self.settled[e] = new if old is None else tuple(o + SETTLE_RATE * (n - o) for o, n in zip(old, new))
 
     def _finished(self) -> bool:
-        return len(self.docked) - 1 == len(self.actions) and self.next_step >= len(self.steps) and not self.busy
+        done = len(self.docked) - 1 - len(self.in_place) == len(self.actions)
+        return done and self.next_step >= len(self.steps) and not self.busy
 
     def _advance(self):
         """Move the plan clock one control period unless a checkpoint holds it."""
@@ -483,7 +507,7 @@ class _Runner:
 
     def _outcome(self, wall, interrupted) -> Outcome:
         held = self.fleet.connections()
-        want = {connection_key(a.module, a.face, a.to, a.to_face) for a in self.actions.values()}
+        want = {connection_key(a.module, a.face, a.to, a.to_face) for a in self.actions.values()} | self.kept
         done = all(r.outcome == "docked" for r in self.records.values())
         success = self.failed is None and done and held == want
         message = self.failed or ("" if success else "the connections held at the end differ from the target's")
@@ -499,7 +523,7 @@ class _Runner:
 
 
 def execute(plan: Plan, fleet, log=None, max_time: float | None = None, retries: int = RETRIES,
-            progress=None) -> Outcome:
+            progress=None, initial=(), undock=()) -> Outcome:
     """Run a routed plan on ``fleet`` (Sec. 5.3) and report what happened.
 
     Parameters
@@ -517,6 +541,11 @@ def execute(plan: Plan, fleet, log=None, max_time: float | None = None, retries:
         Back-off, re-align and approach attempts per dock before it fails.
     progress : callable, optional
         ``progress(docked, total)`` after each dock.
+    initial : iterable
+        Connections (:func:`~smores_cli.fleet.connection_key`) the world holds at the start: a
+        reconfiguration's initial configuration (Sec. 6.4).  Modules without an action are in place.
+    undock : iterable
+        Those of ``initial`` to release first, before the plan clock starts.
 
     Returns
     -------
@@ -525,4 +554,4 @@ def execute(plan: Plan, fleet, log=None, max_time: float | None = None, retries:
     if max_time is None:
         chor = plan.choreography
         max_time = 3.0 * (chor.makespan if chor is not None else 0.0) + 120.0
-    return _Runner(plan, fleet, log, max_time, retries, progress).run()
+    return _Runner(plan, fleet, log, max_time, retries, progress, initial, undock).run()

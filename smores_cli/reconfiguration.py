@@ -31,7 +31,7 @@ import numpy as np
 from .fleet import connection_key
 from .geometry import Face, compose
 from .mapping import Mapping, best_mapping
-from .model import Assignment, Floor, Plan, Poses, Topology, id_key
+from .model import Assignment, Floor, Kinematics, Plan, Poses, Topology, id_key
 from .sequencing import sequence
 from .validation import validate
 
@@ -73,8 +73,15 @@ class Reconfiguration:
 
 
 def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses | None = None,
-                exact_limit: int | None = None) -> Reconfiguration:
-    """Plan the parallel reconfiguration G_i -> G_g (Sec. 6.4), without routes.
+                exact_limit: int | None = None, routes: bool = False, schedule: str = "pipelined",
+                kinematics: Kinematics = Kinematics(), progress=None) -> Reconfiguration:
+    """Plan the parallel reconfiguration G_i -> G_g (Sec. 6.4), with routes if asked.
+
+    With ``routes`` the docks are routed and scheduled like an assembly
+    (:func:`smores_cli.planning.route_plan`): the modules joined to the goal's
+    root by kept connections stand in place from the start; a kept connection
+    elsewhere is undocked and docked again, since a sub-assembly cannot drive
+    as one.
 
     Parameters
     ----------
@@ -88,6 +95,8 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
         Helping modules (Sec. 5.3.3) for LEFT/RIGHT docks (without any, such docks have no helper).
     exact_limit : int, optional
         Passed to :func:`smores_cli.mapping.best_mapping`.
+    routes, schedule, kinematics, progress
+        As for :func:`smores_cli.planning.plan`.
 
     Raises
     ------
@@ -114,11 +123,23 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     tree = u_g.tree
     skip = frozenset(v for v in tree.order[1:]
                      if connection_key(v, tree.face[v], tree.parent[v], tree.parent_face[v]) in kept)
-    groups = sequence(assignment, skip, require_helpers=False)  # helpers matter once routed
-    kept_set = set(m.kept)
+    if routes:  # only what hangs on the root by kept connections stays: BFS order puts parents first
+        in_place = {tree.root}
+        for v in tree.order[1:]:
+            if v in skip and tree.parent[v] in in_place:
+                in_place.add(v)
+        skip = frozenset(in_place - {tree.root})
+        kept_set = {c for c in m.kept if m.f[c.a] in in_place and m.f[c.b] in in_place}
+    else:
+        kept_set = set(m.kept)
+    groups = sequence(assignment, skip, require_helpers=routes)  # helpers matter once routed
     undock = tuple(Undock(c.a, c.face_a, c.b, c.face_b) for c in u_i.topology.connections if c not in kept_set)
-    return Reconfiguration(initial=u_i.topology, mapping=m, undock=undock,
-                           plan=Plan(assignment=assignment, groups=groups))
+    plan = Plan(assignment=assignment, groups=groups)
+    if routes:
+        from .planning import route_plan  # routing imports are kept off the plain path
+
+        plan = route_plan(plan, schedule, kinematics, progress)
+    return Reconfiguration(initial=u_i.topology, mapping=m, undock=undock, plan=plan)
 
 
 def _placed(u, anchor) -> dict:

@@ -14,7 +14,7 @@ __all__ = ["run_session"]
 
 
 def run_session(plan, plan_doc: dict, fleet, *, world: str, log_path=None, metadata: dict | None = None,
-                max_time: float | None = None, progress=None) -> dict:
+                max_time: float | None = None, progress=None, initial=(), undock=()) -> dict:
     """Run ``plan`` on ``fleet`` with :func:`~smores_cli.executive.execute`; return its ``smores.report/1``.
 
     Parameters
@@ -35,17 +35,22 @@ def run_session(plan, plan_doc: dict, fleet, *, world: str, log_path=None, metad
         World seconds after which the run stops as failed.
     progress : callable, optional
         ``progress(docked, total)``.
+    initial, undock : iterable
+        A reconfiguration's initial connections and those to release first
+        (:func:`~smores_cli.executive.execute`).
     """
     from .io.runlog import RunLog
 
     a = plan.assignment
     width = a.unfolding.topology.module_width
     if log_path is None:
-        return docs.report_document(execute(plan, fleet, None, max_time=max_time, progress=progress), world)
+        return docs.report_document(execute(plan, fleet, None, max_time=max_time, progress=progress,
+                                            initial=initial, undock=undock), world)
     with RunLog(log_path, list(fleet.ids()), width, helpers=a.floor.helpers.ids) as log:
         log.attach("plan.json", plan_doc)
         for name, values in (metadata or {}).items():
             log.metadata(name, values)
-        report = docs.report_document(execute(plan, fleet, log, max_time=max_time, progress=progress), world)
+        report = docs.report_document(execute(plan, fleet, log, max_time=max_time, progress=progress,
+                                              initial=initial, undock=undock), world)
         log.attach("report.json", report)
     return report

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from .executive import require_routes
 from .fleet import start_poses
+from .io import documents as docs
 from .session import run_session
 
 __all__ = ["simulate"]
@@ -34,9 +35,11 @@ def simulate(plan, plan_doc: dict, *, seed: int = 0, pose_noise: float = 0.0, he
 
     require_routes(plan)  # before anything is built or written
     a = plan.assignment
+    initial, undock = docs.read_initial_connections(plan_doc)  # a reconfiguration starts connected
     with PyBulletWorld(start_poses(plan), helpers=a.floor.helpers.ids, module_width=a.unfolding.topology.module_width,
-                       seed=seed, pose_noise=pose_noise, heading_noise=heading_noise, gui=gui) as world:
+                       connections=initial, seed=seed, pose_noise=pose_noise, heading_noise=heading_noise,
+                       gui=gui) as world:
         meta = {"smores.simulate": {"seed": str(seed), "pose_noise": str(pose_noise),
                                     "heading_noise": str(heading_noise)}}
         return run_session(plan, plan_doc, world, world="pybullet", log_path=log_path, metadata=meta,
-                           max_time=max_time, progress=progress)
+                           max_time=max_time, progress=progress, initial=initial, undock=undock)

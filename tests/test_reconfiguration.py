@@ -104,6 +104,8 @@ def test_the_cli_writes_a_plan_with_its_undocks(tmp_path):
     # placed by one module's pose; bad inputs are one line naming the file
     (tmp_path / "p.yaml").write_text("modules:\n  2: {x: 1.0, y: 2.0, theta: 0.5}\n")
     r = run(["reconfigure", "a.yaml", "b.yaml", "--poses", "p.yaml"], tmp_path)
+    assert r.rc == 1 and "helper" in r.err and "p.yaml" in r.err  # routed, the LEFT dock needs a helper
+    r = run(["reconfigure", "a.yaml", "b.yaml", "--poses", "p.yaml", "--no-routes"], tmp_path)
     assert r.rc == 0, r.err
     two = next(m for m in json.loads(r.out)["initial"]["modules"] if m["id"] == 2)
     assert (two["x"], two["y"], two["theta"]) == pytest.approx((1.0, 2.0, 0.5))
@@ -132,3 +134,54 @@ def test_the_walker_to_arm_example_reproduces_table_4(tmp_path):
         (5, "TOP", 4, "TOP"), (7, "TOP", 6, "TOP"), (4, "LEFT", 2, "LEFT"), (6, "RIGHT", 2, "RIGHT")}
     assert [{(a["module"], a["face"], a["to"], a["to_face"]) for a in g["actions"]} for g in doc["groups"]] == [
         {(5, "TOP", 8, "BOTTOM"), (4, "TOP", 10, "BOTTOM")}, {(6, "TOP", 2, "BOTTOM")}, {(7, "TOP", 6, "BOTTOM")}]
+
+
+def test_the_walker_to_arm_reconfiguration_routes_and_simulates(tmp_path):
+    """With poses the plan is routed (and checked); in PyBullet the walker starts connected, undocks Table 4's
+    four connections first, and ends as the vehicle with an arm, read back from the log."""
+    from smores_cli.io.runlog import read_run
+
+    from .test_cli import EXAMPLES
+    from .test_simulation import _assert_on_targets
+
+    folder = EXAMPLES / "reconfigure-walker-to-arm"
+    (tmp_path / "p.yaml").write_text("modules:\n  3: {x: 0.2, y: -0.1, theta: 0.3}\n")
+    r = run(["reconfigure", str(folder / "initial.yaml"), str(folder / "goal.yaml"), "--poses", "p.yaml",
+             "-o", "plan.json"], tmp_path)
+    assert r.rc == 0, r.err
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    assert doc["kept"] == 6 and len(doc["undock"]) == 4 and doc["makespan"] > 0 and "routes" in doc
+    assert run(["check", "plan.json"], tmp_path).rc == 0
+    r = run(["simulate", "plan.json", "--log", "run.mcap", "--pose-noise", "0.001"], tmp_path)
+    assert r.rc == 0, r.err
+    report = json.loads(r.out)
+    f = {int(p): g for p, g in doc["mapping"].items()}
+    inverse = {g: p for p, g in f.items()}
+    goal = {connection_key(inverse[c["a"]], c["face_a"], inverse[c["b"]], c["face_b"])
+            for c in doc["topology"]["connections"]}
+    assert {connection_key(c["a"], c["face_a"], c["b"], c["face_b"]) for c in report["connections"]} == goal
+    log = read_run(tmp_path / "run.mcap")
+    assert [e["kind"] for e in log.events].count("undock") == 4
+    assert [e["kind"] for e in log.events].index("undock") < [e["kind"] for e in log.events].index("docked")
+    _assert_on_targets(doc, log, 0.01)
+
+
+def test_routed_reconfigurations_of_random_trees_are_correct_or_refused():
+    """Routed, every plan passed the safety check and still turns G_i into G_g; a floor where undocked
+    modules stand too packed to leave is a PlanningError naming a module (clearance moves are not planned)."""
+    from smores_cli.errors import PlanningError
+    from smores_cli.model import Poses
+
+    routed = 0
+    for seed in range(6):
+        initial, goal = random_topology(6, seed), random_topology(6, seed + 50)
+        try:
+            r = reconfigure(initial, goal, helpers=Poses(("H",), np.array([[0.8, 0.5, 3.0]])), routes=True)
+        except PlanningError as e:
+            assert "module" in e.message
+            continue
+        routed += 1
+        initial_keys = [(c.a, c.face_a, c.b, c.face_b) for c in initial.connections]
+        assert apply_actions(initial_keys, r.undock, r.plan.groups) == _goal_in_physical_ids(goal, r.mapping.f)
+        assert r.plan.choreography.makespan > 0
+    assert routed >= 3  # measured: 8 of 10 six-module pairs, 3 of 10 ten-module pairs route

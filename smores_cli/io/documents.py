@@ -26,7 +26,7 @@ __all__ = [
     "UNFOLDED", "ASSIGNED", "PLAN", "REPORT",
     "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
     "check_document", "report_document", "reconfiguration_document",
-    "read_unfolding", "read_assignment", "read_plan",
+    "read_unfolding", "read_assignment", "read_plan", "read_initial_connections",
 ]
 
 UNFOLDED, ASSIGNED, PLAN = "smores.unfolded/1", "smores.assigned/1", "smores.plan/1"
@@ -145,11 +145,20 @@ def reconfiguration_document(r) -> dict:
     doc = plan_document(r.plan)
     doc["mapping"] = {str(p): g for p, g in r.mapping.f.items()}
     doc["mapping_exact"] = r.mapping.exact
-    doc["kept"] = len(r.mapping.kept)
+    doc["kept"] = len(r.initial.connections) - len(r.undock)  # what the plan keeps (<= what f keeps)
     doc["initial_connections"] = [_connection(c) for c in r.initial.connections]
     doc["undock"] = [{"module": u.module, "face": u.face.value, "to": u.to, "to_face": u.to_face.value}
                      for u in r.undock]
     return doc
+
+
+def read_initial_connections(doc: dict) -> tuple:
+    """``(initial, undock)`` of a reconfiguration plan document (empty for an assembly plan): connections
+    as ``(a, face_a, b, face_b)`` with :class:`Face` values."""
+    def rows(items, a, fa, b, fb):
+        return [(c[a], Face(c[fa]), c[b], Face(c[fb])) for c in items]
+    return (rows(doc.get("initial_connections", []), "a", "face_a", "b", "face_b"),
+            rows(doc.get("undock", []), "module", "face", "to", "to_face"))
 
 
 def _scheduled(s: ScheduledAction) -> dict:
