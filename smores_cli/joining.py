@@ -48,6 +48,11 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
         Nodes no entity may join at (held by the root).
     radius : float, optional
         Farthest node considered, metres (default 2.5 cells).
+    max_slots : int
+        Start slots tried in the given order; if none works, entities are taken
+        outermost first (from the centroid of the starts) with up to four times
+        as many slots, so that modules packed together (a reconfiguration's
+        undocked ones) leave one after another.
 
     Returns
     -------
@@ -69,6 +74,16 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
     slot = (3 * math.pi / 4) / kin.turn_rate + radius / kin.speed
     for slots in range(1, max_slots + 1):
         joined, stuck = _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots)
+        if joined is not None:
+            return joined
+    # packed starts (a reconfiguration's undocked modules touch): the outermost leave first, the others wait
+    centre = xy.mean(axis=0)
+    outer = sorted(range(len(ids)), key=lambda i: (-round(float(np.hypot(*(xy[i] - centre))), 9), i))
+    order = [ids[i] for i in outer]
+    kd2 = cKDTree(xy[outer])
+    near2 = kd2.query_ball_point(xy[outer], r=2 * radius + width)
+    for slots in range(max_slots + 1, 4 * max_slots + 1):
+        joined, _ = _try(order, starts, kd2, near2, grid, kin, width, blocked, radius, slot, slots)
         if joined is not None:
             return joined
     raise PlanningError(f"module {stuck!r} cannot join the routing grid without coming closer than {width} m "

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shlex
+import signal
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -38,6 +39,12 @@ class Result:
     @property
     def out(self) -> str:
         return self.raw.decode("utf-8")
+
+
+def interruptible():
+    """``preexec_fn`` for a child that must see Ctrl-C: a job started in the background (``make test &``)
+    inherits SIGINT ignored, and Python then never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def run(args, folder: Path, stdin: str | None = None) -> Result:

@@ -22,7 +22,7 @@ from smores_cli.hardware import execute_on_fleet
 from smores_cli.io import documents as docs
 from smores_cli.io.runlog import read_run
 
-from .test_cli import ENV, EXAMPLES, SMORES, run
+from .test_cli import ENV, EXAMPLES, SMORES, interruptible, run
 
 PAIR_TOPOLOGY = "name: pair\nmodules: [0, 1]\nconnections:\n  - {a: 1, face_a: BOTTOM, b: 0, face_b: TOP}\n"
 PAIR_POSES = "modules:\n  0: {x: 0.0, y: 0.0, theta: 0.0}\n  1: {x: 0.25, y: 0.1, theta: 0.0}\n"
@@ -201,7 +201,7 @@ def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
     try:
         (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(emu.fleet_doc))
         proc = subprocess.Popen([str(SMORES), "execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"],
-                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)
         deadline = time.monotonic() + 30
         while not any(abs(v) > 0 for v, _ in emu.fleet.cmd.values()):
             assert time.monotonic() < deadline and proc.poll() is None

@@ -31,3 +31,19 @@ def test_join_legs_never_collide(n, seed):
     for i, a in enumerate(ids):
         for b in ids[i + 1:]:
             assert min_distance(arrays[a], arrays[b])[0] >= 0.08 - 1e-9
+
+
+def test_a_packed_block_of_touching_modules_leaves_outermost_first():
+    """A reconfiguration's undocked modules touch (centres w apart): the one in the middle of a 3 x 3 block
+    can only leave once its neighbours have; every leg still keeps w from every other."""
+    grid = Grid(0.1, (-10, -10), (10, 10))
+    starts = {i: (0.013 + 0.08 * (i % 3), 0.027 + 0.08 * (i // 3), 0.0) for i in range(9)}
+    tracks, nodes, t_end = join_grid(starts, grid, Kinematics(), 0.08, set())
+    assert len(set(nodes.values())) == 9
+    arrays = {e: tb.array() for e, tb in tracks.items()}
+    for a in arrays:
+        for b in arrays:
+            if a < b:
+                assert min_distance(arrays[a], arrays[b])[0] >= 0.08 - 1e-9
+    moving = {e: arr[np.argmax(np.hypot(*(arr[:, 1:3] - arr[0, 1:3]).T) > 1e-9), 0] for e, arr in arrays.items()}
+    assert moving[4] > min(v for e, v in moving.items() if e != 4)  # the middle one waits its turn

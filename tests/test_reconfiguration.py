@@ -184,4 +184,4 @@ def test_routed_reconfigurations_of_random_trees_are_correct_or_refused():
         initial_keys = [(c.a, c.face_a, c.b, c.face_b) for c in initial.connections]
         assert apply_actions(initial_keys, r.undock, r.plan.groups) == _goal_in_physical_ids(goal, r.mapping.f)
         assert r.plan.choreography.makespan > 0
-    assert routed >= 3  # measured: 8 of 10 six-module pairs, 3 of 10 ten-module pairs route
+    assert routed >= 3  # measured: 8 of 10 six-module pairs, 5 of 10 ten-module pairs route

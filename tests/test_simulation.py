@@ -17,7 +17,7 @@ from smores_cli.io.output import dumps
 from smores_cli.io.runlog import read_run
 from smores_cli.planning import plan
 
-from .test_cli import ENV, EXAMPLES, SMORES, TASKS, run
+from .test_cli import ENV, EXAMPLES, SMORES, TASKS, interruptible, run
 
 WALL = {"wall_time", "realtime_factor"}
 
@@ -151,7 +151,7 @@ def test_plot_draws_a_logged_run(tmp_path, kind):
 def test_ctrl_c_stops_the_run_cleanly_and_still_finalises_the_log(tmp_path):
     _plan(tmp_path, "rc-car")
     proc = subprocess.Popen([str(SMORES), "simulate", "plan.json", "--log", "run.mcap"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)
     deadline = time.monotonic() + 60
     while not list(tmp_path.glob(".run.mcap.*.tmp")) and time.monotonic() < deadline:
         time.sleep(0.05)  # the log is written to a temporary file until the run ends

@@ -233,7 +233,8 @@ class PyBulletWorld:
         """One free cube per module, created in id order (determinism); colours only with the viewer."""
         c, w = self._client, self._w
         gui = p.getConnectionInfo(c).get("connectionMethod") == p.GUI
-        shape = p.createCollisionShape(p.GEOM_MESH, vertices=_chamfered_box(w - 2 * SHELL_RELIEF, EDGE_CHAMFER), physicsClientId=c)
+        shell = _chamfered_box(w - 2 * SHELL_RELIEF, EDGE_CHAMFER)
+        shape = p.createCollisionShape(p.GEOM_MESH, vertices=shell, physicsClientId=c)
         visuals = {}
         if gui:
             for helper, rgba in ((False, [0.55, 0.6, 0.7, 1]), (True, [0.95, 0.55, 0.15, 1])):
