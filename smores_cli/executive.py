@@ -49,7 +49,7 @@ import numpy as np
 from .control import Reference, RouteCursor, adjust_clear, aligned, clip, reference, side_offset, track
 from .errors import ExecutionError, InputError
 from .fleet import connection_key, wheel_speeds
-from .geometry import Face, fit_rigid
+from .geometry import Face, compose, fit_rigid, frame_onto
 from .model import Plan, id_key
 
 __all__ = ["Outcome", "ActionRecord", "execute", "require_routes", "CONTROL_HZ"]
@@ -137,7 +137,7 @@ class _Runner:
         self.poses: dict = {}  # the latest motion-capture poses
         self.settled: dict = {}  # structure entity -> averaged measured (x, y, cos theta, sin theta)
         self.targets = {m: np.asarray(a.targets.pose(m), dtype=float) for m in a.targets.ids}
-        self.frame: dict = {}  # entity -> (cos, sin, tx, ty, dtheta): planned -> measured, for its route and goals
+        self.frame: dict = {}  # entity -> frame (x, y, theta) taking its planned route and goals to measured ones
         self.frames: dict = {}  # action module -> its frame
         self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
         self.failed: str | None = None
@@ -185,11 +185,7 @@ class _Runner:
     def _moved(self, who, pose):
         """``pose`` (x, y, theta) in ``who``'s current frame (unchanged outside a docking manoeuvre)."""
         f = self.frame.get(who)
-        if f is None:
-            return np.asarray(pose, dtype=float)
-        c, s, tx, ty, dth = f
-        x, y, th = pose
-        return np.array([c * x - s * y + tx, s * x + c * y + ty, th + dth])
+        return np.asarray(pose, dtype=float) if f is None else compose(f, pose)[0]
 
     def _frame_of(self, m):
         """Action ``m``'s frame: planned -> measured structure, then the side clearance (see the module
@@ -201,16 +197,17 @@ class _Runner:
             near = sorted(near or self.settled, key=id_key)
             measured = [self._settled_pose(k) for k in near]
             dth, tx, ty = fit_rigid([self.targets[k] for k in near], measured)
-            c, sn = math.cos(dth), math.sin(dth)
-            g = np.array([c * goal[0] - sn * goal[1] + tx, sn * goal[0] + c * goal[1] + ty, goal[2] + dth])
+            frame = np.array([tx, ty, dth])
+            g = compose(frame, goal)[0]
             t_align = s.approach if s.helper is None else s.pickup - kin.dock_time - kin.cell / kin.approach_speed
             st = reference(self.routes[m], t_align)
-            stage = (c * st.x - sn * st.y + tx, sn * st.x + c * st.y + ty)
+            stage = compose(frame, (st.x, st.y, st.theta))[0, :2]
             walls = [self._settled_pose(k) for k in sorted(self.settled, key=id_key)]
             axis = self._axis(m, m)
             off = side_offset(g, axis, stage, walls, self.width)
             lat = (-math.sin(g[2]), math.cos(g[2])) if axis == "y" else (math.cos(g[2]), math.sin(g[2]))
-            self.frames[m] = (c, sn, tx + off * lat[0], ty + off * lat[1], dth)
+            frame[:2] += off * np.array(lat)
+            self.frames[m] = frame
         return self.frames[m]
 
     def _frame_onto(self, m):
@@ -219,9 +216,7 @@ class _Runner:
         s, kin = self.sched[m], self.kin
         st = reference(self.routes[m], s.pickup - kin.dock_time - kin.cell / kin.approach_speed)
         x, y, th = self.poses[m]
-        dth = float(math.remainder(th - st.theta, 2 * math.pi))
-        c, sn = math.cos(dth), math.sin(dth)
-        return c, sn, x - (c * st.x - sn * st.y), y - (sn * st.x + c * st.y), dth
+        return frame_onto((st.x, st.y, st.theta), (x, y, st.theta + math.remainder(th - st.theta, 2 * math.pi)))
 
     def _settled_pose(self, k):
         v = self.settled[k]

@@ -52,6 +52,7 @@ __all__ = [
     "point_path_distance",
     "segment_gaps",
     "fit_rigid",
+    "frame_onto",
 ]
 
 
@@ -231,3 +232,10 @@ def fit_rigid(planned, measured) -> tuple:
     c, s = math.cos(dth), math.sin(dth)
     px, py = p[:, 0].mean(), p[:, 1].mean()
     return dth, float(q[:, 0].mean() - (c * px - s * py)), float(q[:, 1].mean() - (s * px + c * py))
+
+
+def frame_onto(a, b) -> np.ndarray:
+    """The frame ``F`` (x, y, theta) with ``compose(F, a) == b``: what takes pose ``a`` onto pose ``b``."""
+    th = float(b[2]) - float(a[2])
+    c, s = math.cos(th), math.sin(th)
+    return np.array([b[0] - (c * a[0] - s * a[1]), b[1] - (s * a[0] + c * a[1]), th])

@@ -29,13 +29,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fleet import connection_key
-from .geometry import Face, compose
+from .geometry import Face, compose, frame_onto
 from .mapping import Mapping, best_mapping
 from .model import Assignment, Floor, Kinematics, Plan, Poses, Topology, id_key
 from .sequencing import sequence
 from .validation import validate
 
-__all__ = ["Undock", "Reconfiguration", "reconfigure", "apply_actions"]
+__all__ = ["Undock", "Reconfiguration", "reconfigure"]
 
 
 @dataclass(frozen=True)
@@ -150,31 +150,7 @@ def _placed(u, anchor) -> dict:
         base = np.zeros(3)
     else:
         module, pose = anchor
-        # the frame that puts ``module``'s unfolded pose at ``pose``: pose = base o local[module]
-        lx, ly, lt = local.array[index[module]]
-        th = float(pose[2]) - lt
-        c, s = np.cos(th), np.sin(th)
-        base = np.array([pose[0] - (c * lx - s * ly), pose[1] - (s * lx + c * ly), th])
+        base = frame_onto(local.array[index[module]], pose)  # puts ``module``'s unfolded pose at ``pose``
     world = compose(base, local.array)
     return {v: world[index[v]] for v in local.ids}
 
-
-def apply_actions(connections, undock, groups) -> set:
-    """The connections after running ``undock`` then the docks of ``groups`` on ``connections``.
-
-    Every item is a :func:`~smores_cli.fleet.connection_key`; raises ``ValueError`` when an undock
-    names a connection that is not there or a dock uses a face that is taken (an inconsistent plan).
-    """
-    held = {connection_key(*c) for c in connections}
-    for u in undock:
-        key = connection_key(u.module, u.face, u.to, u.to_face)
-        if key not in held:
-            raise ValueError(f"undock of a connection that is not there: {key}")
-        held.discard(key)
-    for g in groups:
-        for a in g.actions:
-            used = {(k[0], k[1]) for k in held} | {(k[2], k[3]) for k in held}
-            if (a.module, a.face) in used or (a.to, a.to_face) in used:
-                raise ValueError(f"dock onto a face in use: {a}")
-            held.add(connection_key(a.module, a.face, a.to, a.to_face))
-    return held

@@ -122,8 +122,9 @@ def test_modules_dock_to_the_structure_where_it_is_measured(routed, name):
     poses = start_poses(p)
     x0, y0, th0 = poses[root]
     poses[root] = (x0 + t[0], y0 + t[1], th0 + dth)
-    fleet = IdealFleet(poses, helpers=p.assignment.floor.helpers.ids, module_width=fleet_width(p), seed=2,
-                       pose_noise=0.001, heading_noise=0.005)
+    fleet = IdealFleet(poses, helpers=p.assignment.floor.helpers.ids,
+                       module_width=p.assignment.unfolding.topology.module_width, seed=2, pose_noise=0.001,
+                       heading_noise=0.005)
     outcome = execute(p, fleet)
     assert outcome.success, outcome.message
     truth = fleet.true_poses()
@@ -132,7 +133,3 @@ def test_modules_dock_to_the_structure_where_it_is_measured(routed, name):
         want = (x0 + t[0] + c * (x - x0) - s * (y - y0), y0 + t[1] + s * (x - x0) + c * (y - y0))
         assert math.dist(truth[m][:2], want) < 0.004, m
         assert abs(math.remainder(truth[m][2] - th - dth, 2 * math.pi)) < 0.03, m
-
-
-def fleet_width(p):
-    return p.assignment.unfolding.topology.module_width

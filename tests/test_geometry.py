@@ -5,7 +5,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.geometry import Face, child_offset, compose, fit_rigid, parse_face, relative, segment_gaps, wrap_angle
+from smores_cli.geometry import (Face, child_offset, compose, fit_rigid, frame_onto, parse_face, relative, segment_gaps,
+                                 wrap_angle)
 
 
 def test_face_frames_follow_fig5b_conventions():
@@ -101,3 +102,9 @@ def test_fit_rigid_recovers_a_rigid_motion(dth, tx, ty, k, seed):
     got = fit_rigid(planned, moved)
     assert abs(math.remainder(got[0] - dth, 2 * math.pi)) < 1e-9
     assert got[1:] == pytest.approx((tx, ty), abs=1e-9)
+
+
+@given(st.tuples(*[st.floats(-2, 2)] * 3), st.tuples(*[st.floats(-2, 2)] * 3))
+def test_frame_onto_takes_one_pose_onto_the_other(a, b):
+    got = compose(frame_onto(a, b), np.array(a))[0]
+    assert got[:2] == pytest.approx(b[:2], abs=1e-9) and abs(math.remainder(got[2] - b[2], 2 * math.pi)) < 1e-9

@@ -12,9 +12,30 @@ from smores_cli.fleet import connection_key
 from smores_cli.generation import random_topology
 from smores_cli.io import documents as docs
 from smores_cli.model import Connection, Topology
-from smores_cli.reconfiguration import apply_actions, reconfigure
+from smores_cli.reconfiguration import reconfigure
 
 from .test_cli import run
+
+
+def apply_actions(connections, undock, groups) -> set:
+    """The connections after running ``undock`` then the docks of ``groups`` on ``connections``.
+
+    Every item is a :func:`~smores_cli.fleet.connection_key`; raises ``ValueError`` when an undock
+    names a connection that is not there or a dock uses a face that is taken (an inconsistent plan).
+    """
+    held = {connection_key(*c) for c in connections}
+    for u in undock:
+        key = connection_key(u.module, u.face, u.to, u.to_face)
+        if key not in held:
+            raise ValueError(f"undock of a connection that is not there: {key}")
+        held.discard(key)
+    for g in groups:
+        for a in g.actions:
+            used = {(k[0], k[1]) for k in held} | {(k[2], k[3]) for k in held}
+            if (a.module, a.face) in used or (a.to, a.to_face) in used:
+                raise ValueError(f"dock onto a face in use: {a}")
+            held.add(connection_key(a.module, a.face, a.to, a.to_face))
+    return held
 
 
 def _goal_in_physical_ids(goal, f):
