@@ -118,7 +118,8 @@ class _Planner:
             root_nodes |= set(grid.near(self.target[m][0], self.target[m][1], self.r))
         self.res.add_structure(root_nodes, 0)
         starts = {e: p for e, p in self.init.items() if e != self.root and e not in self.in_place}
-        tracks, nodes, t_join = join_grid(starts, grid, kin, w, root_nodes)
+        structure = [(0.0, 0.0)] + [tuple(self.target[m][:2]) for m in sorted(self.in_place, key=id_key)]
+        tracks, nodes, t_join = join_grid(starts, grid, kin, w, root_nodes, structure=structure)
         self.k_join = math.ceil(t_join / self.tau - 1e-9)
         self.ent = {}
         for e in sorted(starts, key=id_key):
@@ -536,8 +537,10 @@ class _Planner:
         target pose at the end; headings stay unwrapped."""
         a = self.plan.assignment
         out = np.column_stack([rows[:, 0], compose(self.base, rows[:, 1:4])])
+        start = a.floor.modules.pose(e) if e in a.floor.modules.ids else a.floor.helpers.pose(e)
         out[:, 3] = rows[:, 3] + self.base[2]
-        out[0, 1:] = a.floor.modules.pose(e) if e in a.floor.modules.ids else a.floor.helpers.pose(e)
+        out[:, 3] += 2 * math.pi * round((start[2] - out[0, 3]) / (2 * math.pi))  # no spurious full turn at the start
+        out[0, 1:] = start
         if e in a.targets.ids:
             target = a.targets.pose(e)
             out[-1, 1:3] = target[:2]

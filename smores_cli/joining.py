@@ -6,7 +6,9 @@ helpers) starting close together may not be able to do this at the same time,
 so the legs run in a few *slots* of equal length: a module stands at its
 start before its slot and at its node after it.  Nodes and slots are chosen
 greedily (nearest node first, earliest slot first); every pair of legs is
-checked exactly with :func:`smores_cli.motion.min_distance`.
+checked exactly with :func:`smores_cli.motion.min_distance`.  Modules that
+touch (a reconfiguration's undocked ones) first step apart by clearance moves
+(:mod:`smores_cli.clearance`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .clearance import clearance_moves, packed
 from .errors import PlanningError
 from .motion import TrackBuilder, min_distance
 
@@ -33,7 +36,7 @@ def axis_of(theta: float) -> int:
 
 
 def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float | None = None,
-              max_slots: int = 4) -> tuple:
+              max_slots: int = 4, structure=None) -> tuple:
     """Give every entity a node and a timed first leg to it.
 
     Parameters
@@ -49,10 +52,15 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
     radius : float, optional
         Farthest node considered, metres (default 2.5 cells).
     max_slots : int
-        Start slots tried in the given order; if none works, entities are taken
-        outermost first (from the centroid of the starts) with up to four times
-        as many slots, so that modules packed together (a reconfiguration's
-        undocked ones) leave one after another.
+        Start slots tried in the given order.  Modules packed together (a
+        reconfiguration's undocked ones: closer than ``w sqrt(2)``, so that
+        they cannot turn in place), or modules for which no slot works, first
+        step apart by clearance moves on their lattice
+        (:func:`smores_cli.clearance.clearance_moves`, to 2 w from every other
+        body, else 3 w), and all legs start after them, with up to twice as
+        many slots.
+    structure : array_like, shape (k, 2), optional
+        Centres of the modules in place (metres): clearance moves keep off them.
 
     Returns
     -------
@@ -68,44 +76,63 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
     ids = list(starts)
     if not ids:
         return {}, {}, 0.0
-    xy = np.array([starts[e][:2] for e in ids], dtype=float)
-    kd = cKDTree(xy)
-    near = kd.query_ball_point(xy, r=2 * radius + width)
     slot = (3 * math.pi / 4) / kin.turn_rate + radius / kin.speed
-    for slots in range(1, max_slots + 1):
-        joined, stuck = _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots)
-        if joined is not None:
-            return joined
-    # packed starts (a reconfiguration's undocked modules touch): the outermost leave first, the others wait
-    centre = xy.mean(axis=0)
-    outer = sorted(range(len(ids)), key=lambda i: (-round(float(np.hypot(*(xy[i] - centre))), 9), i))
-    order = [ids[i] for i in outer]
-    kd2 = cKDTree(xy[outer])
-    near2 = kd2.query_ball_point(xy[outer], r=2 * radius + width)
-    for slots in range(max_slots + 1, 4 * max_slots + 1):
-        joined, _ = _try(order, starts, kd2, near2, grid, kin, width, blocked, radius, slot, slots)
+    structure = np.zeros((0, 2)) if structure is None else np.asarray(structure, dtype=float).reshape(-1, 2)
+    # a cube turning in place sweeps w / sqrt(2): modules closer than w sqrt(2) (touching) step apart first
+    tight = bool(packed(starts, structure, width, width * math.sqrt(2)))
+    spacings = (2 * width, 3 * width, None) if tight else (None, 2 * width, 3 * width)
+    stuck = None
+    for spacing in spacings:
+        prefix, t0 = clearance_moves(starts, structure, kin, width, spacing) if spacing else ({}, 0.0)
+        if spacing and not prefix:
+            continue
+        parked = {e: (prefix[e].pose if e in prefix else starts[e]) for e in ids}
+        joined, stuck = _slots(ids, parked, prefix, t0, structure, grid, kin, width, blocked, radius, slot,
+                               range(1, (2 if spacing else 1) * max_slots + 1))
         if joined is not None:
             return joined
     raise PlanningError(f"module {stuck!r} cannot join the routing grid without coming closer than {width} m "
                         "to another module", field="modules", subject="poses")
 
 
-def _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots):
-    """``((tracks, nodes, t_end), None)`` with ``slots`` slots, or ``(None, id)`` of the first that cannot join."""
-    t_end = slots * slot
+def _slots(ids, starts, prefix, t0, structure, grid, kin, width, blocked, radius, slot, counts):
+    """The first of ``counts`` slots that works: ``(joined, None)``, else ``(None, id)`` of one that cannot join.
+
+    Legs keep w from each other and from the ``structure`` (centres, m) standing in place.
+    """
+    xy = np.array([starts[e][:2] for e in ids], dtype=float)
+    kd = cKDTree(xy)
+    near = kd.query_ball_point(xy, r=2 * radius + width)
+    fixed = [[] for _ in ids]
+    if len(structure):
+        for idx, js in enumerate(cKDTree(structure).query_ball_point(xy, r=2 * radius + width)):
+            fixed[idx] = [np.array([[0.0, structure[j][0], structure[j][1], 0.0]]) for j in sorted(js)]
+    stuck = None
+    for slots in counts:
+        joined, stuck = _try(ids, starts, prefix, t0, kd, near, fixed, grid, kin, width, blocked, radius, slot,
+                             slots)
+        if joined is not None:
+            return joined, None
+    return None, stuck
+
+
+def _try(ids, starts, prefix, t0, kd, near, fixed, grid, kin, width, blocked, radius, slot, slots):
+    """``((tracks, nodes, t_end), None)`` with ``slots`` slots after ``t0`` (s), or ``(None, id)`` of the first
+    that cannot join; an entity with a ``prefix`` track (clearance moves) starts where it ends."""
+    t_end = t0 + slots * slot
     taken = set(blocked)
     tracks, nodes, arrays = {}, {}, {}
     for idx, e in enumerate(ids):
         x, y, th = starts[e]
-        others = [arrays[ids[j]] for j in near[idx] if ids[j] in arrays]
+        others = [arrays[ids[j]] for j in near[idx] if ids[j] in arrays] + fixed[idx]
         best = None
         # nodes not within w of another entity's start first, so that nobody is shut in at its start
         cands = [n for n in grid.near(x, y, radius) if n not in taken]
         crowded = {n for n in cands if any(j != idx for j in kd.query_ball_point(grid.xy(n), width))}
         for node in [n for n in cands if n not in crowded] + [n for n in cands if n in crowded]:
             for s in range(slots):
-                tb = TrackBuilder(0.0, x, y, th)
-                tb.wait_until(s * slot)
+                tb = _start(prefix.get(e), x, y, th)
+                tb.wait_until(t0 + s * slot)
                 gx, gy = grid.xy(node)
                 tb.face_towards(gx, gy, kin.turn_rate)
                 tb.drive_to(gx, gy, kin.speed)
@@ -123,3 +150,12 @@ def _try(ids, starts, kd, near, grid, kin, width, blocked, radius, slot, slots):
         taken.add(node)
         tracks[e], nodes[e], arrays[e] = tb, node, arr
     return (tracks, nodes, t_end), None
+
+
+def _start(prefix, x, y, th) -> TrackBuilder:
+    """A new track: a copy of ``prefix`` if given, else standing at ``(x, y, th)`` from t = 0."""
+    if prefix is None:
+        return TrackBuilder(0.0, x, y, th)
+    tb = TrackBuilder(*prefix.rows[0])
+    tb.extend(prefix.rows)
+    return tb

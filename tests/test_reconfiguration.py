@@ -187,22 +187,15 @@ def test_the_walker_to_arm_reconfiguration_routes_and_simulates(tmp_path):
     _assert_on_targets(doc, log, 0.01)
 
 
-def test_routed_reconfigurations_of_random_trees_are_correct_or_refused():
-    """Routed, every plan passed the safety check and still turns G_i into G_g; a floor where undocked
-    modules stand too packed to leave is a PlanningError naming a module (clearance moves are not planned)."""
-    from smores_cli.errors import PlanningError
+@pytest.mark.parametrize("n, seeds", [(6, range(6)), (10, range(4)), (20, range(2))])
+def test_routed_reconfigurations_of_random_trees_succeed(n, seeds):
+    """Routed, every random pair plans: the undocked modules, packed where they were docked, step apart by
+    clearance moves; every plan passed the safety check (route_plan) and still turns G_i into G_g."""
     from smores_cli.model import Poses
 
-    routed = 0
-    for seed in range(6):
-        initial, goal = random_topology(6, seed), random_topology(6, seed + 50)
-        try:
-            r = reconfigure(initial, goal, helpers=Poses(("H",), np.array([[0.8, 0.5, 3.0]])), routes=True)
-        except PlanningError as e:
-            assert "module" in e.message
-            continue
-        routed += 1
+    for seed in seeds:
+        initial, goal = random_topology(n, seed), random_topology(n, seed + 50)
+        r = reconfigure(initial, goal, helpers=Poses(("H",), np.array([[0.8, 0.5, 3.0]])), routes=True)
         initial_keys = [(c.a, c.face_a, c.b, c.face_b) for c in initial.connections]
         assert apply_actions(initial_keys, r.undock, r.plan.groups) == _goal_in_physical_ids(goal, r.mapping.f)
         assert r.plan.choreography.makespan > 0
-    assert routed >= 3  # measured: 8 of 10 six-module pairs, 5 of 10 ten-module pairs route
