@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXAMPLES := $(patsubst examples/%/topology.yaml,%,$(wildcard examples/*/topology.yaml))
 
-.PHONY: install test demo examples bench clean
+.PHONY: install test demo examples bench experiments scaling clean
 
 install: $(STAMP)
 
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "smores needs Python 3.11+, found " + sys.version.split()[0] + " (set PYTHON=python3.11)")'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,sim]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,sim,cluster]'
 	@touch $@
 
 test: install
@@ -46,6 +46,24 @@ bench: install
 	$(BIN)/python bench/bench_protocol.py
 	$(BIN)/python bench/bench_execute.py
 	$(BIN)/python bench/bench_mapping.py
+	$(BIN)/python bench/bench_reconfigure.py
+
+JOBS ?= 2
+
+# Sec. 6: the three tasks from their tables and two random initial settings each, simulated, paper vs
+# pipelined schedule (18 runs).  Resumable: run it again to finish an interrupted batch.
+experiments: install
+	$(BIN)/smores batch experiments/paper.yaml -j $(JOBS) -o results/paper
+	$(BIN)/smores plot results/paper/results.csv --kind makespan -o results/paper/makespan.png
+	@cat results/paper/summary.md
+	@echo "runs, results.csv, summary.md and makespan.png in results/paper/"
+
+# Planning time of routed (and unrouted) random trees of 10 ... 5000 modules.
+scaling: install
+	$(BIN)/smores batch experiments/scaling.yaml -j $(JOBS) -o results/scaling
+	$(BIN)/smores plot results/scaling/results.csv --kind scaling -o results/scaling/scaling.png
+	@cat results/scaling/summary.md
+	@echo "runs, results.csv, summary.md and scaling.png in results/scaling/"
 
 clean:
 	rm -rf out .pytest_cache .hypothesis

@@ -21,6 +21,10 @@ from .io.output import dumps, write_text
 from .io.summary import summary_text
 from .model import SCHEDULES, Kinematics
 from .planning import assign_checked, plan as plan_core, route_plan, sequence_plan
+from .generation import SHAPES as _SHAPES, generate_floor as _generate_floor
+from .generation import generate_topology as _generate_topology
+from .io.instances import poses_yaml as _poses_yaml, topology_yaml as _topology_yaml
+from .validation import check_structure as _check_structure
 from .validation import validate as validate_core
 
 __all__ = ["main"]
@@ -45,8 +49,13 @@ def _core(fn, *args, sources: dict, **kwargs):
 
 
 def _emit(doc: dict, output):
+    _emit_text(dumps(doc), output)
+
+
+def _emit_text(text: str, output):
+    """Write ``text`` to stdout or atomically to ``output``; an unwritable path is an InputError."""
     try:
-        write_text(dumps(doc), output)
+        write_text(text, output)
     except OSError as exc:
         if output in (None, "-"):
             raise
@@ -404,17 +413,76 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
 
 
 @main.command()
-@click.argument("run_file", metavar="RUN.mcap", type=click.Path(dir_okay=False))
-@click.option("--kind", type=click.Choice(["paths", "alignment", "timeline"]), default="paths", show_default=True,
-              help="paths: every module's path (Fig. 9/14/17); alignment: pose adjustment (Fig. 12); "
-                   "timeline: a Gantt chart of the actions.")
+@click.argument("experiment_file", metavar="EXPERIMENT", type=input_path)
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+              help="Worker processes of the local pool [default: 1, the runs run in this process]; with "
+                   "--scheduler, the most runs on the cluster at a time [default: all].")
+@click.option("--scheduler", metavar="ADDRESS", default=None,
+              help="Run on the Dask cluster whose scheduler listens here (tcp://host:port) instead of locally.")
+@click.option("-o", "--output", type=click.Path(file_okay=False, writable=True), default=None,
+              help="The results folder [default: results/<experiment name>/].")
+@click.option("--retry-failed", is_flag=True, help="Also run again the runs that finished failed.")
+def batch(experiment_file, jobs, scheduler, output, retry_failed):
+    """Run an experiment: plans (and simulations) of its instances x seeds x noise levels x schedule modes.
+
+    Every run's files land in RESULTS/<run id>/; then RESULTS/results.csv (one row per run) and
+    RESULTS/summary.md.  Finished runs are skipped when the batch is run again (resume).  Exits 0
+    when every run has its row, failed runs included (counted on stderr); 1 for a bad experiment
+    file, results folder or scheduler; 130 when interrupted (rerun to resume).
+    """
+    from .batch import Interrupted, run_batch
+    from .io.experiment_file import load_experiment
+
+    experiment = load_experiment(experiment_file)
+    out = output if output is not None else str(Path("results") / experiment.name)
+    try:
+        with _Progress(f"{experiment.name}: runs") as progress:
+            result = run_batch(experiment, out, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed,
+                               progress=progress)
+    except Interrupted as exc:
+        click.echo(f"smores: interrupted: {exc.done} of {exc.total} runs finished; run the same command to "
+                   f"resume", err=True)
+        sys.exit(130)
+    for row in result.failed[:10]:
+        why = ": ".join(x for x in (row.get("error"), row.get("message")) if x)
+        click.echo(f"smores: warning: run {row['run_id']} failed: {why}", err=True)
+    if len(result.failed) > 10:
+        click.echo(f"smores: warning: {len(result.failed) - 10} more runs failed (see {result.csv_path})", err=True)
+    ok = len(result.rows) - len(result.failed)
+    click.echo(f"smores: {experiment.name}: {len(result.rows)} runs ({result.ran} run now, {result.skipped} "
+               f"finished before), {ok} succeeded, {len(result.failed)} failed: {result.csv_path}", err=True)
+
+
+@main.command()
+@click.argument("run_file", metavar="RUN.mcap|results.csv", type=click.Path(dir_okay=False))
+@click.option("--kind", type=click.Choice(["paths", "alignment", "timeline", "scaling", "makespan"]), default=None,
+              help="For a run log: paths, every module's path (Fig. 9/14/17, the default); alignment, pose "
+                   "adjustment (Fig. 12); timeline, a Gantt chart of the actions.  For results.csv of smores "
+                   "batch: makespan, per instance, paper vs pipelined schedule (the default); scaling, planning "
+                   "time vs modules, log-log, with fitted slopes.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), required=True,
               help="The PNG to write (atomically).")
 def plot(run_file, kind, output):
-    """Plot a run logged by smores simulate or smores execute."""
-    from .io.plots import plot_run
+    """Plot a run logged by smores simulate or smores execute, or the results.csv of smores batch."""
+    from .io.plots import RESULT_KINDS, plot_results, plot_run
+
+    if Path(run_file).suffix.lower() == ".csv":
+        from .experiments import parse_results_csv
+        from .io.files import read_text
+
+        kind = kind or "makespan"
+        if kind not in RESULT_KINDS:
+            raise InputError(f"--kind {kind} draws a run log (.mcap), not a results.csv", file=run_file,
+                             field="--kind", expected="scaling or makespan for results.csv")
+        text, name = read_text(run_file)
+        plot_results(parse_results_csv(text, name), kind, output)
+        return
     from .io.runlog import read_run
 
+    kind = kind or "paths"
+    if kind in RESULT_KINDS:
+        raise InputError(f"--kind {kind} draws the results.csv of smores batch, not a run log", file=run_file,
+                         field="--kind", expected="paths, alignment or timeline for a run log")
     plot_run(read_run(run_file), kind, output)
 
 
@@ -424,6 +492,58 @@ def summary(plan_file):
     """Print a short human summary of a plan (text, not JSON)."""
     doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
     click.echo(summary_text(doc))
+
+
+# --------------------------------------------------------------------------- smores generate (random instances)
+
+
+_yaml_output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+                                   help="Write the YAML here (atomically) instead of stdout.")
+
+
+@main.group()
+def generate():
+    """Write random valid instances as YAML: a target topology, or floor poses for one."""
+
+
+@generate.command("topology")
+@click.option("--modules", "n", type=click.IntRange(min=1), required=True, help="Number of modules N (ids 0..N-1).")
+@click.option("--shape", type=click.Choice(_SHAPES), default="tree", show_default=True,
+              help="tree: random; snake: a chain; star: up to 4 straight arms; grid-tree: a spanning tree of a "
+                   "near-square block.")
+@click.option("--lr-faces", is_flag=True,
+              help="Let added modules mate with LEFT/RIGHT too (such docks need helpers when planning); "
+                   "default TOP/BOTTOM only.")
+@click.option("--module-width", type=click.FloatRange(min=0, min_open=True), default=0.08, show_default=True,
+              help="Module width w, m.")
+@click.option("--seed", type=click.IntRange(min=0), required=True, help="Seed: equal arguments, equal output.")
+@_yaml_output_option
+def generate_topology_command(n, shape, lr_faces, module_width, seed, output):
+    """A random topology satisfying Definition 1, with open approach lanes, rooted (Algorithm 1) at module 0."""
+    topology = _generate_topology(n, seed, shape=shape, lr_faces=lr_faces, module_width=module_width)
+    how = (f"smores generate topology --modules {n} --shape {shape}{' --lr-faces' if lr_faces else ''} "
+           f"--module-width {module_width!r} --seed {seed}")
+    _emit_text(_topology_yaml(topology, header=f"Generated by: {how}"), output)
+
+
+@generate.command("poses")
+@click.argument("topology", type=input_path)
+@click.option("--spread", type=click.FloatRange(min=0), required=True,
+              help="Side of the square (centred on the origin) the centres are drawn in, m.")
+@click.option("--min-gap", type=click.FloatRange(min=0), required=True,
+              help="Least gap between the circles round two modules, m: centres w*sqrt(2) + this apart.")
+@click.option("--seed", type=click.IntRange(min=0), required=True, help="Seed: equal arguments, equal output.")
+@click.option("--helpers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Number of helping modules, ids H0, H1, ...")
+@_yaml_output_option
+def generate_poses_command(topology, spread, min_gap, seed, helpers, output):
+    """Random floor poses for the modules of TOPOLOGY (and helpers), uniform in a square, kept apart."""
+    top, src = load_topology(topology)
+    top = _core(_check_structure, top, True, sources={"topology": src})
+    floor = _generate_floor(top, spread, min_gap, seed, helpers)  # its errors are about the options, not the file
+    how = " ".join(["smores generate poses", topology, f"--spread {spread!r}",
+                    f"--min-gap {min_gap!r}", f"--seed {seed}", f"--helpers {helpers}"])
+    _emit_text(_poses_yaml(floor, header=f"Generated by: {how}"), output)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,4 +1,4 @@
-"""Random valid instances: target topologies and floor poses, for tests and benchmarks.
+"""Random valid instances: target topologies and floor poses, for tests, benchmarks and ``smores generate``.
 
 Topologies are grown on the unfolding lattice (Sec. 5.1), so Definition 1
 holds by construction: each new module attaches to a free face of a placed
@@ -7,6 +7,12 @@ lanes (the default) a growth step is also refused if it would block an
 approach lane, wall free cells in, or bring two parts of the structure that
 meet only far away closer than a channel the routing grid can pass, so that
 an assembly order with clear approaches exists (:mod:`smores_cli.assembly_order`).
+
+:func:`generate_topology` grows four shapes under those rules (a random tree,
+a snake, a star, a compact block) with module 0 as the root Algorithm 1
+finds, and :func:`generate_floor` scatters the free modules and helpers over a
+square of the floor with a guaranteed gap; ``smores generate`` writes both as
+YAML (:mod:`smores_cli.io.instances`).
 """
 
 from __future__ import annotations
@@ -15,14 +21,24 @@ import math
 
 import numpy as np
 
-from .geometry import QUARTER_DIR, Face, child_offset
+from .errors import InputError, PlanningError
+from .geometry import FACE_QUARTER, QUARTER_DIR, Face, child_offset
 from .model import Connection, Floor, Poses, Topology
 
-__all__ = ["random_topology", "random_floor", "closes_pocket", "narrows_gap", "gap_cells"]
+__all__ = ["SHAPES", "generate_topology", "generate_floor", "min_spread", "random_topology", "random_floor",
+           "closes_pocket", "narrows_gap", "gap_cells"]
+
+SHAPES = ("tree", "snake", "star", "grid-tree")
+"""Shapes :func:`generate_topology` grows."""
 
 _FACES = (Face.TOP, Face.BOTTOM, Face.LEFT, Face.RIGHT)
+_FACE_OF_QUARTER = {q: f for f, q in FACE_QUARTER.items()}
 # the eight lattice cells round a cell, anticlockwise from +i: side neighbours at even positions
 _RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+_ATTEMPTS = 20  # fresh starts of a growth that ran out of room before n modules
+_DECIMALS = 4  # floor coordinates are multiples of 10^-4 m (rad)
+_DRAWS, _PASSES = 2048, 50  # rejection sampling: draws for one centre before a pass counts as jammed; passes
+_PACKING = 0.4  # area fraction of the gap discs generate_floor asks of the square (random packing jams at ~0.55)
 
 
 def closes_pocket(cells, cell: tuple) -> bool:
@@ -98,6 +114,128 @@ def gap_cells(module_width: float, cell: float) -> int:
     return math.floor((2 * r + cell) / module_width)
 
 
+class _Stuck(Exception):
+    """A growth that cannot place its next module."""
+
+
+def _lane_cells(reach: float, module_width: float) -> int:
+    """Lattice cells beyond a module that a straight leg of ``reach`` metres out from it sweeps."""
+    return int(math.ceil((reach + module_width) / module_width - 1e-9)) - 1
+
+
+class _Lattice:
+    """A tree of modules growing on the unfolding lattice from module 0 at cell (0, 0), heading 0.
+
+    Holds the open-lane rules of :func:`random_topology` (see there) so that
+    every shape is grown under the same ones.  ``cap``, when given, is the most
+    modules one branch of module 0 may hold.
+    """
+
+    def __init__(self, module_width: float, cell: float, open_lanes: bool = True, cap: int | None = None):
+        self.module_width = module_width
+        self.open_lanes = open_lanes
+        self.cap = cap
+        self.cells = {(0, 0): 0}
+        self.state = [(0, 0, 0)]  # (i, j, k) per module
+        self.parent_of = [None]
+        self.used = [set()]
+        self.branch = [None]  # the child of module 0 each module descends from
+        self.branch_size = {}
+        self.conns = []
+        self.rules = {}  # cell -> [(inside, a)]: its module must (not) lie in the growth subtree of a
+        self.short = _lane_cells(cell, module_width)
+        self.long = _lane_cells(module_width + 2 * cell, module_width)
+        self.gap = gap_cells(module_width, cell)
+
+    def __len__(self) -> int:
+        return len(self.state)
+
+    def direction(self, module: int, face: Face) -> tuple:
+        """Lattice step from ``module`` out through ``face``."""
+        return QUARTER_DIR[(self.state[module][2] + face.quarter) % 4]
+
+    def face_towards(self, module: int, step: tuple) -> Face:
+        """The face of ``module`` whose normal points along the lattice step ``step``."""
+        return _FACE_OF_QUARTER[(QUARTER_DIR.index(step) - self.state[module][2]) % 4]
+
+    def _within(self, q, a) -> bool:  # q lies in a's growth subtree
+        while q is not None:
+            if q == a:
+                return True
+            q = self.parent_of[q]
+        return False
+
+    def check(self, parent: int, face: Face, child_face: Face):
+        """``(cell, out, back)`` of a new module on ``parent``'s ``face``, mating by ``child_face``, or ``None``
+        if the rules refuse it."""
+        if face in self.used[parent]:
+            return None
+        pi, pj, _ = self.state[parent]
+        ni, nj = self.direction(parent, face)
+        cell_ij = (pi + ni, pj + nj)
+        if cell_ij in self.cells:
+            return None
+        if self.cap is not None and parent != 0 and self.branch_size[self.branch[parent]] >= self.cap:
+            return None
+        out, back = [], []
+        if self.open_lanes:
+            out = [(cell_ij[0] + s * ni, cell_ij[1] + s * nj)
+                   for s in range(1, (self.long if child_face.is_side else self.short) + 1)]
+            back = [(pi - s * ni, pj - s * nj) for s in range(1, (self.long if face.is_side else self.short) + 1)]
+            if any(c in self.cells for c in out):
+                return None
+            if any(self._within(parent, a) != inside for inside, a in self.rules.get(cell_ij, ())):
+                return None
+            if closes_pocket(self.cells, cell_ij) or narrows_gap(self.cells, cell_ij, self.gap):
+                return None
+        return cell_ij, out, back
+
+    def attach(self, parent: int, face: Face, child_face: Face) -> int | None:
+        """Add a module on ``parent``'s ``face`` mating by ``child_face``; its id, or ``None`` if refused."""
+        checked = self.check(parent, face, child_face)
+        if checked is None:
+            return None
+        cell_ij, out, back = checked
+        child = len(self.state)
+        self.cells[cell_ij] = child
+        dk = child_offset(face, child_face)[2]
+        self.state.append((cell_ij[0], cell_ij[1], (self.state[parent][2] + dk) % 4))
+        self.parent_of.append(parent)
+        self.used[parent].add(face)
+        self.used.append({child_face})
+        b = child if parent == 0 else self.branch[parent]
+        self.branch.append(b)
+        self.branch_size[b] = self.branch_size.get(b, 0) + 1
+        for c in out:
+            self.rules.setdefault(c, []).append((True, child))
+        for c in back:
+            self.rules.setdefault(c, []).append((False, child))
+        self.conns.append(Connection(child, child_face, parent, face,
+                                     0 if face is child_face is Face.BOTTOM else None))
+        return child
+
+    def topology(self, name: str) -> Topology:
+        """The grown tree: modules ``0 .. len - 1``, connections in growth order (child first)."""
+        return Topology(name=name, module_width=self.module_width, modules=tuple(range(len(self.state))),
+                        connections=tuple(self.conns))
+
+
+def _grow_random(lattice: _Lattice, n: int, rng: np.random.Generator, child_faces: tuple) -> None:
+    """Attach modules on free faces drawn uniformly at random until ``n`` or no face is left."""
+    open_slots = [(0, f) for f in _FACES]
+    while len(lattice) < n and open_slots:
+        idx = int(rng.integers(len(open_slots)))
+        parent, face = open_slots[idx]
+        open_slots[idx] = open_slots[-1]
+        open_slots.pop()
+        if face in lattice.used[parent]:
+            continue
+        child_face = child_faces[int(rng.integers(len(child_faces)))]
+        child = lattice.attach(parent, face, child_face)
+        if child is not None:
+            open_slots += [(child, f) for f in _FACES if f is not child_face]
+
+
 def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: bool = True,
                     name: str | None = None, open_lanes: bool = True, cell: float = 0.10) -> Topology:
     """A random tree of ``n`` modules that unfolds onto the plane.
@@ -105,7 +243,8 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
     Parameters
     ----------
     n : int
-        Number of modules (>= 1).
+        Number of modules (>= 1).  Fewer are returned if the growth runs out
+        of free faces the rules allow (rare; :func:`generate_topology` retries).
     seed : int
         Seed of the generator; equal seeds give equal topologies.
     module_width : float
@@ -132,67 +271,206 @@ def random_topology(n: int, seed: int, module_width: float = 0.08, lr_faces: boo
     cell : float
         Routing-grid cell c, metres (sets the lane lengths).
     """
-    rng = np.random.default_rng(seed)
-    cells = {(0, 0): 0}
-    state = [(0, 0, 0)]  # (i, j, k) per module
-    parent_of = [None]
-    used = [set()]
-    conns = []
-    rules = {}  # cell -> [(inside, a)]: its module must (not) lie in the growth subtree of a
-    open_slots = [(0, f) for f in _FACES]
+    lattice = _Lattice(module_width, cell, open_lanes)
+    _grow_random(lattice, n, np.random.default_rng(seed), _FACES if lr_faces else (Face.TOP, Face.BOTTOM))
+    return lattice.topology(name or f"random-{n}-{seed}")
+
+
+def _grow_arm(lattice: _Lattice, length: int, first_face: Face, rng: np.random.Generator, child_faces: tuple,
+              bend: bool) -> None:
+    """A chain of ``length`` modules out of module 0's ``first_face``.
+
+    Its lattice direction d is the normal of that face.  Straight, every link
+    continues along d; bending, each link goes along d or either way across
+    it, at random (the way the last link went with probability 1/2, so the
+    arm runs straight a while between bends), but never back against d: the
+    arm stays in the half-plane beyond module 0, so two arms out of opposite
+    faces never meet, and the step along d is always open (it enters a
+    column no module holds yet).
+    """
+    d = lattice.direction(0, first_face)
+    ways = (d, (-d[1], d[0]), (d[1], -d[0]))  # along d, and across it either way
+    head, last = 0, 0
+    for _ in range(length):
+        if bend and head != 0:
+            order = rng.choice(3, size=3, replace=False, p=np.where(np.arange(3) == last, 0.5, 0.25))
+        else:
+            order = [0]
+        child = None
+        for way in order:
+            face = first_face if head == 0 else lattice.face_towards(head, ways[way])
+            for k in rng.permutation(len(child_faces)):
+                child = lattice.attach(head, face, child_faces[int(k)])
+                if child is not None:
+                    break
+            if child is not None:
+                head, last = child, int(way)
+                break
+        if child is None:
+            raise _Stuck
+
+
+def _grow_star(lattice: _Lattice, n: int, rng: np.random.Generator, child_faces: tuple, arms: int,
+               bend: bool) -> None:
+    """Module 0 and ``arms`` chains out of distinct faces of it, lengths differing by at most one.
+
+    Two arms leave through opposite faces (TOP and BOTTOM, or LEFT and RIGHT,
+    at random); more arms through faces drawn at random.
+    """
+    arms = min(arms, n - 1)
+    if arms == 0:
+        return
+    if arms == 2:
+        pair = ((Face.TOP, Face.BOTTOM), (Face.LEFT, Face.RIGHT))[int(rng.integers(2))]
+        faces = pair if rng.integers(2) == 0 else pair[::-1]
+    else:
+        faces = tuple(_FACES[int(k)] for k in rng.permutation(4)[:arms])
+    for a, face in enumerate(faces):
+        _grow_arm(lattice, (n - 1) // arms + (1 if a < (n - 1) % arms else 0), face, rng, child_faces, bend)
+
+
+def _block(n: int) -> tuple:
+    """The near-square block of lattice cells a ``grid-tree`` of ``n`` modules fills: ``(i0, i1, j0, j1)``,
+    ``ceil(sqrt n)`` cells along i and ``ceil(n / that)`` along j, module 0's cell (0, 0) at its centre."""
+    a = math.ceil(math.sqrt(n))
+    b = math.ceil(n / a)
+    return -((a - 1) // 2), a // 2, -((b - 1) // 2), b // 2
+
+
+def _slot_cell(lattice: _Lattice, parent: int, face: Face) -> tuple:
+    """The lattice cell a module on ``parent``'s ``face`` would take."""
+    i, j, _ = lattice.state[parent]
+    di, dj = lattice.direction(parent, face)
+    return i + di, j + dj
+
+
+def _grow_compact(lattice: _Lattice, n: int, rng: np.random.Generator, child_faces: tuple) -> None:
+    """Fill the block of :func:`_block` (then the cells round it) as densely as the rules allow.
+
+    Greedy: each step takes, among every free face and mating face the rules
+    accept, those whose new cell scores least - the Chebyshev distance outside
+    the block first, then the squared distance from module 0 - and picks one
+    of them at random.  A cell the rules refuse now is offered again later
+    (another parent may reach it, or the structure round it may have changed).
+    """
+    i0, i1, j0, j1 = _block(n)
+
+    def score(cell_ij):
+        i, j = cell_ij
+        outside = max(i0 - i, i - i1, j0 - j, j - j1, 0)
+        return outside, i * i + j * j
+
+    slots = {(0, f): score(_slot_cell(lattice, 0, f)) for f in _FACES}  # free face -> score of its cell
+    while len(lattice) < n:
+        levels = {}
+        for slot, s in slots.items():
+            levels.setdefault(s, []).append(slot)
+        child = None
+        for s in sorted(levels):
+            options = [(p, f, cf) for p, f in levels[s] for cf in child_faces if lattice.check(p, f, cf) is not None]
+            if options:
+                p, f, cf = options[int(rng.integers(len(options)))]
+                child = lattice.attach(p, f, cf)
+                break
+        if child is None:
+            raise _Stuck
+        slots = {slot: s for slot, s in slots.items()
+                 if slot[1] not in lattice.used[slot[0]] and _slot_cell(lattice, *slot) not in lattice.cells}
+        for f in _FACES:
+            if f not in lattice.used[child] and _slot_cell(lattice, child, f) not in lattice.cells:
+                slots[(child, f)] = score(_slot_cell(lattice, child, f))
+
+
+def generate_topology(n: int, seed: int, shape: str = "tree", lr_faces: bool = False, module_width: float = 0.08,
+                      cell: float = 0.10, name: str | None = None) -> Topology:
+    """A random target topology of ``n`` modules that satisfies Definition 1 and can be routed.
+
+    Every shape is grown on the unfolding lattice from module 0 under the
+    open-lane rules of :func:`random_topology` (approach lanes of Sec.
+    5.3.2-5.3.3 kept clear, no walled-in cells, no channel narrower than
+    :func:`gap_cells`), so the modules unfold onto distinct cells (Definition
+    1) and an assembly order with clear approaches exists.  No branch of
+    module 0 holds half the modules or more, so module 0 is the root tau
+    Algorithm 1 finds (for n = 2 by its tie-break, the smaller id): every
+    docking action then moves the face a module was grown with, and without
+    ``lr_faces`` no action needs a helping module (Sec. 5.3.3).
+
+    Parameters
+    ----------
+    n : int
+        Number of modules, >= 1; their ids are ``0 .. n-1``.
+    seed : int
+        Seed of the generator, >= 0; equal arguments give equal topologies.
+    shape : {"tree", "snake", "star", "grid-tree"}
+        ``tree``: grown as by :func:`random_topology`, a free face drawn
+        uniformly at random at each step (but none joining a branch of
+        module 0 that is full).  ``snake``: a chain (no module has more
+        than two connections) of two arms out of opposite faces of module 0,
+        each bending at random but never doubling back, so it unfolds
+        without overlaps.  ``star``: module 0 with up to four straight arms
+        out of its faces, their lengths as even as possible (no other module
+        has more than two connections).  ``grid-tree``: a random spanning
+        tree of a near-square block of ``ceil(sqrt n)`` by
+        ``ceil(n / ceil(sqrt n))`` cells round module 0.  The lane rules
+        cannot always fill such a block (a lane ending on a module of another
+        branch is refused, and so is a module that walls a free cell in), so
+        it is filled greedily, nearest cells first, as densely as the rules
+        allow, and the modules left over go to the cells nearest round it:
+        the most compact shape this greedy growth finds.
+    lr_faces : bool
+        Also let a grown module mate with its LEFT/RIGHT face (default: TOP or
+        BOTTOM only).  Such docks need helpers when planning.
+    module_width : float
+        w, metres, > 0.
+    cell : float
+        Routing-grid cell c, metres (sets the lane lengths), > 0.
+    name : str, optional
+        Default ``"{shape}-{n}-{seed}"`` (``-lr`` appended with ``lr_faces``).
+
+    Returns
+    -------
+    Topology
+
+    Raises
+    ------
+    InputError
+        For ``n < 1``, a negative seed, an unknown shape or a non-positive width or cell.
+    PlanningError
+        If the growth gets stuck in every one of its fresh starts (not seen in practice).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise InputError(f"cannot generate a topology of {n!r} modules", field="modules",
+                         expected="a whole number of modules, at least 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"{seed!r} is not a seed", field="seed", expected="a whole number >= 0")
+    if shape not in SHAPES:
+        raise InputError(f"unknown shape {shape!r}", field="shape", expected=" or ".join(SHAPES))
+    for label, value in (("module_width", module_width), ("cell", cell)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise InputError(f"{label} {value!r} is not a positive number of metres", field=label,
+                             expected="a positive number of metres")
+    n, seed = int(n), int(seed)
     child_faces = _FACES if lr_faces else (Face.TOP, Face.BOTTOM)
-
-    def lane_cells(reach):
-        return int(math.ceil((reach + module_width) / module_width - 1e-9)) - 1
-
-    short, long_ = lane_cells(cell), lane_cells(module_width + 2 * cell)
-    gap = gap_cells(module_width, cell)
-
-    def within(q, a):  # q lies in a's growth subtree
-        while q is not None:
-            if q == a:
-                return True
-            q = parent_of[q]
-        return False
-
-    while len(state) < n and open_slots:
-        idx = int(rng.integers(len(open_slots)))
-        parent, face = open_slots[idx]
-        open_slots[idx] = open_slots[-1]
-        open_slots.pop()
-        if face in used[parent]:
+    for attempt in range(_ATTEMPTS):
+        rng = np.random.default_rng([seed, attempt])
+        # arms have fixed lengths below n/2 (two arms: n/2 at most, and the tie goes to module 0)
+        cap = max(1, (n - 1) // 2) if shape in ("tree", "grid-tree") else None
+        lattice = _Lattice(float(module_width), float(cell), cap=cap)
+        try:
+            if shape == "tree":
+                _grow_random(lattice, n, rng, child_faces)
+            elif shape == "snake":
+                _grow_star(lattice, n, rng, child_faces, arms=2, bend=True)
+            elif shape == "star":
+                _grow_star(lattice, n, rng, child_faces, arms=4, bend=False)
+            else:
+                _grow_compact(lattice, n, rng, child_faces)
+        except _Stuck:
             continue
-        child_face = child_faces[int(rng.integers(len(child_faces)))]
-        di, dj, dk = child_offset(face, child_face)
-        pi, pj, pk = state[parent]
-        ci, cj = QUARTER_DIR[pk]
-        cell_ij = (pi + ci * di - cj * dj, pj + cj * di + ci * dj)
-        if cell_ij in cells:
-            continue
-        if open_lanes:
-            ni, nj = cell_ij[0] - pi, cell_ij[1] - pj
-            out = [(cell_ij[0] + s * ni, cell_ij[1] + s * nj)
-                   for s in range(1, (long_ if child_face.is_side else short) + 1)]
-            back = [(pi - s * ni, pj - s * nj) for s in range(1, (long_ if face.is_side else short) + 1)]
-            if any(c in cells for c in out) or any(within(parent, a) != inside for inside, a in rules.get(cell_ij, ())):
-                continue
-            if closes_pocket(cells, cell_ij) or narrows_gap(cells, cell_ij, gap):
-                continue
-        child = len(state)
-        cells[cell_ij] = child
-        state.append((cell_ij[0], cell_ij[1], (pk + dk) % 4))
-        parent_of.append(parent)
-        used[parent].add(face)
-        used.append({child_face})
-        if open_lanes:
-            for c in out:
-                rules.setdefault(c, []).append((True, child))
-            for c in back:
-                rules.setdefault(c, []).append((False, child))
-        conns.append(Connection(child, child_face, parent, face, 0 if face is child_face is Face.BOTTOM else None))
-        open_slots += [(child, f) for f in _FACES if f is not child_face]
-    return Topology(name=name or f"random-{n}-{seed}", module_width=module_width,
-                    modules=tuple(range(len(state))), connections=tuple(conns))
+        if len(lattice) == n:
+            return lattice.topology(name or f"{shape}-{n}-{seed}" + ("-lr" if lr_faces else ""))
+    raise PlanningError(f"could not grow a {shape} of {n} modules under the open-lane rules in {_ATTEMPTS} "
+                        "attempts", expected="fewer modules or another shape or seed")
 
 
 def random_floor(n: int, seed: int, module_width: float = 0.08, gap: float = 0.05, helpers: int = 0,
@@ -217,3 +495,120 @@ def random_floor(n: int, seed: int, module_width: float = 0.08, gap: float = 0.0
     arr = np.column_stack([xy, theta]).round(4)
     return Floor(modules=Poses(tuple(range(n)), arr[:n]),
                  helpers=Poses(tuple(f"H{i}" for i in range(helpers)), arr[n:]))
+
+
+def min_spread(count: int, min_gap: float, module_width: float = 0.08) -> float:
+    """Side of the smallest square :func:`generate_floor` accepts for ``count`` centres, metres.
+
+    Centres ``D = w sqrt(2) + min_gap`` apart have disjoint discs of radius
+    D/2, which lie in the square grown by D/2 on every side.  Asking those
+    discs to cover at most 40 % of it (random sequential packing jams near
+    55 %, so rejection sampling stays quick) gives
+    ``side = D (sqrt(count pi / (4 * 0.4)) - 1)``; 0 for a single centre.
+    """
+    if count <= 1:
+        return 0.0
+    d = module_width * math.sqrt(2) + min_gap
+    return d * (math.sqrt(count * math.pi / (4 * _PACKING)) - 1)
+
+
+def _scatter(rng: np.random.Generator, total: int, half: int, scale: int, d: float, limit: float):
+    """One pass of rejection sampling: ``total`` centres on the grid ``k / scale``, ``|k| <= half``, with squared
+    distances >= ``limit`` (a hash grid of cells ``d`` finds the near ones); ``None`` if one finds no room
+    in :data:`_DRAWS` draws (a jammed pass: the caller starts again)."""
+    grid, xy = {}, []
+    for _ in range(total):
+        for _ in range(_DRAWS // 64):
+            batch = rng.integers(-half, half + 1, size=(64, 2)) / scale
+            for x, y in batch:
+                gi, gj = math.floor(x / d), math.floor(y / d)
+                if all((x - xy[k][0]) ** 2 + (y - xy[k][1]) ** 2 >= limit
+                       for a in (gi - 1, gi, gi + 1) for b in (gj - 1, gj, gj + 1) for k in grid.get((a, b), ())):
+                    grid.setdefault((gi, gj), []).append(len(xy))
+                    xy.append((float(x), float(y)))
+                    break
+            else:
+                continue
+            break
+        else:
+            return None
+    return xy
+
+
+def generate_floor(topology: Topology, spread: float, min_gap: float, seed: int, helpers: int = 0) -> Floor:
+    """Random floor poses (Sec. 4.2) for the modules of ``topology`` and ``helpers`` helping modules.
+
+    Centres are drawn uniformly in the square of side ``spread`` centred on
+    the origin and headings uniformly in [-pi, pi), both on a 10^-4 grid (m,
+    rad; what the YAML file holds), by rejection sampling: a centre closer
+    than ``D = w sqrt(2) + min_gap`` to one already placed is drawn again.
+    Two cubes of side w whose centres are w sqrt(2) apart cannot overlap
+    whatever their headings, so the circles round the cubes keep ``min_gap``
+    between them.  The gap is checked on the rounded coordinates.
+
+    Parameters
+    ----------
+    topology : Topology
+        Supplies the module ids (in its order) and the module width w, metres.
+    spread : float
+        Side of the square, metres (>= 0; at least :func:`min_spread`).
+    min_gap : float
+        Least gap between the circumscribed circles of two cubes, metres (>= 0).
+    seed : int
+        Seed of the generator (>= 0); equal arguments give equal floors.
+    helpers : int
+        Number of helping modules (Sec. 5.3.3), ids ``"H0" .. "H{helpers-1}"``.
+
+    Returns
+    -------
+    Floor
+
+    Raises
+    ------
+    InputError
+        For a bad argument, a helper id the topology uses already, or a square
+        too small for that many centres (naming ``spread`` and the minimum).
+    """
+    for label, value in (("spread", spread), ("min_gap", min_gap)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise InputError(f"{label} {value!r} is not a distance", field=label, expected="a number of metres >= 0")
+    for label, value in (("seed", seed), ("helpers", helpers)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise InputError(f"{label} {value!r} is not a whole number >= 0", field=label,
+                             expected="a whole number >= 0")
+    w = topology.module_width
+    ids = tuple(topology.modules)
+    names = tuple(f"H{k}" for k in range(helpers))
+    taken = {str(m) for m in ids}
+    for h in names:
+        if h in taken:
+            raise InputError(f"helper id {h!r} is a module id of the topology", field="helpers",
+                             expected="module ids other than H0, H1, ...")
+    total = len(ids) + len(names)
+    d = w * math.sqrt(2) + min_gap
+    need = min_spread(total, min_gap, w)
+
+    def too_small(what: str) -> InputError:
+        return InputError(f"{what} a {spread:g} m square for {total} modules and helpers with centres {d:.4f} m "
+                          f"apart (w sqrt(2) + min_gap)", field="spread", expected=f"a spread of at least {need:.3f} m")
+
+    if spread < need:
+        raise too_small("too little room in")
+    scale = 10 ** _DECIMALS
+    if spread > 1e9:
+        raise InputError(f"a spread of {spread:g} m is more than this floor grid holds", field="spread",
+                         expected="at most 1e9 m")
+    half = math.floor(spread / 2 * scale + 1e-6)
+    if half / scale > spread / 2:
+        half -= 1
+    rng = np.random.default_rng(seed)
+    for _ in range(_PASSES):
+        xy = _scatter(rng, total, half, scale, d, (d * (1 + 1e-9)) ** 2)
+        if xy is not None:
+            break
+    else:
+        raise too_small(f"no room found ({_PASSES} tries) in")
+    pi = math.floor(math.pi * scale)
+    theta = rng.integers(-pi, pi + 1, size=total) / scale
+    arr = np.column_stack([np.array(xy, dtype=float).reshape(total, 2), theta])  # on the 10^-4 grid already
+    return Floor(modules=Poses(ids, arr[:len(ids)]), helpers=Poses(names, arr[len(ids):]))

@@ -1,5 +1,6 @@
 import math
-from collections import deque
+import re
+from collections import Counter, deque
 
 import numpy as np
 import pytest
@@ -7,7 +8,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.distance import pdist
 
-from smores_cli.generation import closes_pocket, gap_cells, narrows_gap, random_floor, random_topology
+from smores_cli.errors import InputError
+from smores_cli.generation import (SHAPES, closes_pocket, gap_cells, generate_floor, generate_topology, min_spread,
+                                   narrows_gap, random_floor, random_topology)
+from smores_cli.geometry import Face
+from smores_cli.io.instances import poses_yaml, topology_yaml
+from smores_cli.model import Connection, Topology
+from smores_cli.planning import plan
 from smores_cli.unfolding import unfold
 from smores_cli.validation import check_floor, validate
 
@@ -106,3 +113,195 @@ def test_narrows_gap_refuses_near_misses_only():
     assert not narrows_gap(u, (0, 4), gap)  # 3 cells from it
     assert not narrows_gap(u, (7, 3), gap)  # next to the joint: joined in the window
     assert not narrows_gap(u, (1, 5), gap)
+
+
+# --------------------------------------------------------------------------- generate_topology, generate_floor
+
+
+def _degrees(topology) -> Counter:
+    deg = Counter({m: 0 for m in topology.modules})
+    for c in topology.connections:
+        deg[c.a] += 1
+        deg[c.b] += 1
+    return deg
+
+
+def _subtree(topology, top, below) -> set:
+    """Modules reached from ``below`` without passing ``top`` (the side of edge top-below that holds below)."""
+    adj = {m: [] for m in topology.modules}
+    for c in topology.connections:
+        adj[c.a].append(c.b)
+        adj[c.b].append(c.a)
+    seen, todo = {below}, [below]
+    while todo:
+        for u in adj[todo.pop()]:
+            if u != top and u not in seen:
+                seen.add(u)
+                todo.append(u)
+    return seen
+
+
+def _closed_lanes(topology, cell=0.10) -> list:
+    """Connections whose approach lane (either way of docking) holds a module from the other side.
+
+    Docking b onto a: b comes in along the normal a -> b, from ceil((c + w) / w) - 1 lattice cells beyond b
+    (one routing cell out; a LEFT/RIGHT dock brings its helper one module and two cells out); those cells
+    may only hold b's own side of the connection.  Likewise the other way round.
+    """
+    w = topology.module_width
+    cells = {v: c[:2] for v, c in unfold(topology).cells.items()}
+    at = {xy: v for v, xy in cells.items()}
+    bad = []
+    for c in topology.connections:
+        for mover, face, fixed in ((c.a, c.face_a, c.b), (c.b, c.face_b, c.a)):
+            reach = w + 2 * cell if face.is_side else cell
+            steps = math.ceil((reach + w) / w - 1e-9) - 1
+            (mi, mj), (fi, fj) = cells[mover], cells[fixed]
+            side = _subtree(topology, fixed, mover)
+            lane = [at.get((mi + s * (mi - fi), mj + s * (mj - fj))) for s in range(1, steps + 1)]
+            if any(v is not None and v not in side for v in lane):
+                bad.append((mover, fixed))
+    return bad
+
+
+SHAPE = st.sampled_from(SHAPES)
+
+
+@given(st.integers(1, 40), st.integers(0, 10**6), SHAPE, st.booleans())
+def test_generated_topologies_satisfy_definition_1_and_their_shape(n, seed, shape, lr_faces):
+    t = generate_topology(n, seed, shape, lr_faces)
+    assert t.modules == tuple(range(n)) and len(t.connections) == n - 1
+    faces = [(c.a, c.face_a) for c in t.connections] + [(c.b, c.face_b) for c in t.connections]
+    assert len(faces) == len(set(faces))  # each face used once
+    u = validate(t)  # raises unless a connected tree that unfolds onto distinct cells
+    deg = _degrees(t)
+    if shape == "snake":
+        assert max(deg.values()) <= 2
+    if shape == "star":
+        assert sum(d > 2 for d in deg.values()) <= 1
+        arms = sorted(len(_subtree(t, 0, c.a if c.b == 0 else c.b)) for c in t.connections if 0 in (c.a, c.b))
+        assert sum(arms) == n - 1 and (not arms or arms[-1] - arms[0] <= 1) and len(arms) <= 4
+        assert all(deg[m] <= 2 for m in t.modules if m != 0)
+    if not lr_faces:
+        assert {c.face_a for c in t.connections} <= {Face.TOP, Face.BOTTOM}  # the grown modules' faces
+        assert not any(u.tree.face[v].is_side for v in u.tree.order[1:])  # so no dock needs a helper
+    assert not _closed_lanes(t)
+    if n > 1:
+        assert not _pockets(_cells(t))
+
+
+def test_generated_topologies_are_rooted_at_module_0():
+    """Algorithm 1 picks module 0, so the moving faces are the grown modules' (sizes chosen to give ties)."""
+    for shape in SHAPES:
+        for n in (2, 3, 4, 9, 16, 17, 30):
+            for seed in range(3):
+                assert validate(generate_topology(n, seed, shape, True)).root == 0, (shape, n, seed)
+
+
+@pytest.mark.parametrize("n", [4, 9, 10, 17, 25, 31, 40])
+def test_grid_trees_fill_a_near_square_block(n):
+    a = math.ceil(math.sqrt(n))
+    b = math.ceil(n / a)
+    for seed in range(3):
+        for lr_faces in (False, True):
+            ij = np.array(sorted(_cells(generate_topology(n, seed, "grid-tree", lr_faces))))
+            width, height = ij.max(axis=0) - ij.min(axis=0) + 1
+            assert width <= a + 1 and height <= b + 1, (seed, lr_faces, width, height)
+
+
+def test_snakes_bend():
+    t = generate_topology(40, 0, "snake")
+    ij = np.array(sorted(_cells(t)))
+    assert len(set(ij[:, 0])) > 1 and len(set(ij[:, 1])) > 1  # not all on one line
+
+
+def test_generate_topology_is_deterministic_and_seeded():
+    for shape in SHAPES:
+        assert topology_yaml(generate_topology(30, 5, shape, True)) == topology_yaml(generate_topology(30, 5, shape, True))
+        assert generate_topology(30, 5, shape, True).connections != generate_topology(30, 6, shape, True).connections
+
+
+@pytest.mark.parametrize("kw, field", [({"n": 0}, "modules"), ({"n": -3}, "modules"), ({"seed": -1}, "seed"),
+                                       ({"shape": "blob"}, "shape"), ({"module_width": 0.0}, "module_width")])
+def test_generate_topology_rejects_bad_arguments(kw, field):
+    args = {"n": 5, "seed": 1} | kw
+    with pytest.raises(InputError) as err:
+        generate_topology(**args)
+    assert err.value.field == field
+
+
+@given(st.integers(1, 40), st.integers(0, 10**6), st.integers(0, 4), st.floats(0, 0.1), st.floats(1, 3))
+def test_generated_floors_keep_the_gap_inside_the_square(n, seed, helpers, gap, factor):
+    t = generate_topology(n, seed % 1000, "tree")
+    spread = factor * min_spread(n + helpers, gap)
+    f = generate_floor(t, spread, gap, seed, helpers=helpers)
+    assert f.modules.ids == t.modules and f.helpers.ids == tuple(f"H{k}" for k in range(helpers))
+    arr = np.vstack([f.modules.array, f.helpers.array])
+    assert np.all(np.abs(arr[:, :2]) <= spread / 2)
+    assert np.all((arr[:, 2] >= -math.pi) & (arr[:, 2] < math.pi))
+    assert np.array_equal(arr, arr.round(4))  # what the YAML file holds, nothing lost
+    if len(arr) > 1:
+        assert pdist(arr[:, :2]).min() >= t.module_width * math.sqrt(2) + gap
+    check_floor(f, t)
+
+
+def test_floor_coordinates_spread_over_the_square():
+    t = generate_topology(40, 0, "tree")
+    f = generate_floor(t, 3.0, 0.05, 0)
+    xy = f.modules.array[:, :2]
+    assert xy.min() < -1.0 and xy.max() > 1.0  # uniform over [-1.5, 1.5]^2, not huddled at the centre
+    assert np.ptp(f.modules.array[:, 2]) > math.pi  # headings too
+
+
+def test_too_small_a_square_names_spread_and_a_minimum_that_works():
+    t = generate_topology(20, 0, "tree")
+    d = t.module_width * math.sqrt(2) + 0.05
+    with pytest.raises(InputError) as err:
+        generate_floor(t, 0.1, 0.05, 0, helpers=2)  # its diagonal is shorter than d: room for one module only
+    assert err.value.field == "spread"
+    need = float(re.search(r"at least ([0-9.]+) m", err.value.expected).group(1))
+    # no packing of 22 discs of diameter d in the square grown by d/2 beats the hexagonal density
+    assert need >= d * math.sqrt(22 * math.sqrt(3) / 2) - d
+    for seed in range(5):
+        generate_floor(t, need + 0.001, 0.05, seed, helpers=2)
+
+
+@pytest.mark.parametrize("count", [2, 3, 5, 12, 60])
+def test_the_minimum_spread_is_enough(count):
+    t = Topology("x", 0.08, tuple(range(count)), ())
+    for seed in range(10):
+        generate_floor(t, min_spread(count, 0.02), 0.02, seed)
+
+
+def test_floor_arguments_are_checked():
+    t = generate_topology(3, 0)
+    for kw, field in (({"spread": -1.0}, "spread"), ({"spread": math.nan}, "spread"), ({"min_gap": -0.1}, "min_gap"),
+                      ({"seed": -2}, "seed"), ({"helpers": -1}, "helpers")):
+        with pytest.raises(InputError) as err:
+            generate_floor(t, **({"spread": 2.0, "min_gap": 0.0, "seed": 0} | kw))
+        assert err.value.field == field
+    clash = Topology("clash", 0.08, ("H0", "m"), (Connection("H0", Face.TOP, "m", Face.BOTTOM),))
+    with pytest.raises(InputError, match="H0"):
+        generate_floor(clash, 2.0, 0.0, 0, helpers=1)
+
+
+def test_generate_floor_is_deterministic_and_seeded():
+    t = generate_topology(25, 1)
+    assert poses_yaml(generate_floor(t, 2.0, 0.05, 7, 2)) == poses_yaml(generate_floor(t, 2.0, 0.05, 7, 2))
+    assert not np.array_equal(generate_floor(t, 2.0, 0.05, 7).modules.array,
+                              generate_floor(t, 2.0, 0.05, 8).modules.array)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("lr_faces", [False, True])
+def test_generated_instances_plan_with_routes(shape, lr_faces):
+    n, helpers = 9, (2 if lr_faces else 0)
+    t = generate_topology(n, 11, shape, lr_faces)
+    f = generate_floor(t, 1.2, 0.05, 11, helpers=helpers)
+    p = plan(t, f, routes=True)  # verified by the independent checker before it is returned
+    assert p.choreography is not None and p.assignment.unfolding.root == 0
+    docks = [a for g in p.groups for a in g.actions]
+    assert len(docks) == n - 1
+    assert any(a.helper is not None for a in docks) == any(a.face.is_side for a in docks)
+    if not lr_faces:
+        assert all(a.helper is None for a in docks)
