@@ -345,7 +345,10 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 
 
 @main.command()
-@click.argument("poses_file", metavar="POSES", type=input_path)
+@click.argument("poses_file", metavar="[POSES]", type=input_path, required=False)
+@click.option("--plan", "plan_file", type=input_path, default=None,
+              help="Instead of POSES: the modules and helpers where this plan starts, holding a "
+                   "reconfiguration's initial connections.")
 @click.option("--fleet-out", required=True, type=click.Path(dir_okay=False, writable=True),
               help="Write the fleet file (where each module and the motion capture listen) once serving.")
 @click.option("--bind", default="127.0.0.1", show_default=True, help="Address the virtual modules listen on.")
@@ -361,22 +364,35 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 @click.option("--key-file", type=input_path, default=None,
               help="Shared key: refuse commands that are not signed with it (HMAC-SHA256).")
 @click.option("--module-width", type=click.FloatRange(min=0, min_open=True), default=0.08, show_default=True,
-              help="Module width w, m.")
-def emulate(poses_file, fleet_out, bind, base_port, loss, latency, seed, state_out, key_file, module_width):
-    """Stand in for the modules: one virtual module per id of POSES over UDP, until SIGINT/SIGTERM.
+              help="Module width w, m (with --plan: the plan's).")
+def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, seed, state_out, key_file,
+            module_width):
+    """Stand in for the modules: one virtual module per id of POSES (or of --plan) over UDP, until SIGINT/SIGTERM.
 
     Differential-drive kinematics, ideal EP-Faces with the simulator's area of acceptance, the 250 ms
-    wheel watchdog, and a motion-capture stream of their poses (docs/protocol.md).
+    wheel watchdog, and a motion-capture stream of their poses (docs/protocol.md).  With --plan the modules
+    start where the plan has them and, for a reconfiguration (smores reconfigure), docked as its initial
+    structure.
     """
     from .emulator import serve
+    from .fleet import floor_poses
     from .protocol import read_key
 
-    floor, _ = load_poses(poses_file)
-    poses = {m: tuple(float(v) for v in floor.modules.pose(m)) for m in floor.modules.ids}
-    poses.update({h: tuple(float(v) for v in floor.helpers.pose(h)) for h in floor.helpers.ids})
+    if (poses_file is None) == (plan_file is None):
+        raise click.UsageError("give either POSES or --plan PLAN")
+    connections = ()
+    if plan_file is not None:
+        doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+        plan = _core(docs.read_plan, doc, sources={"topology": src})
+        floor = plan.assignment.floor
+        connections, _ = docs.read_initial_connections(doc)
+        module_width = plan.assignment.unfolding.topology.module_width
+    else:
+        floor, _ = load_poses(poses_file)
+    poses = floor_poses(floor)
     key = read_key(key_file) if key_file else None
     serve(poses, floor.helpers.ids, fleet_out=fleet_out, state_out=state_out, bind=bind, base_port=base_port,
-          loss=loss, latency=latency, seed=seed, key=key, module_width=module_width)
+          loss=loss, latency=latency, seed=seed, key=key, module_width=module_width, connections=connections)
 
 
 @main.command()

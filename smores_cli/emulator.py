@@ -158,11 +158,13 @@ class Emulator:
         Shared key: modules accept only authenticated datagrams, and sign what they send.
     rate_hz : float
         World step and motion-capture rate, Hz.
+    connections : iterable
+        ``(a, face_a, b, face_b)`` held at the start (a reconfiguration's initial structure, Sec. 6.4).
     """
 
     def __init__(self, poses: dict, helpers=(), module_width: float = 0.08, bind: str = "127.0.0.1",
                  base_port: int = 0, loss: float = 0.0, latency: float = 0.0, seed: int = 0, key: bytes | None = None,
-                 rate_hz: float = 100.0):
+                 rate_hz: float = 100.0, connections=()):
         if not 0.0 <= loss < 1.0:
             raise ValueError(f"loss must be in [0, 1), not {loss}")
         if latency < 0.0:
@@ -172,7 +174,8 @@ class Emulator:
         names = [str(m) for m in poses]
         if len(set(names)) != len(names):
             raise ValueError("module ids must stay distinct as strings (e.g. not both 1 and '1')")
-        self.fleet = IdealFleet(poses, helpers=helpers, module_width=module_width, mocap_hz=rate_hz)
+        self.fleet = IdealFleet(poses, helpers=helpers, module_width=module_width, mocap_hz=rate_hz,
+                                connections=connections)
         self.bind = bind
         self.base_port = int(base_port)
         self.loss = float(loss)

@@ -21,7 +21,7 @@ from typing import Protocol
 from .geometry import Face
 from .model import id_key
 
-__all__ = ["Fleet", "MocapSample", "WheelCommand", "wheel_speeds", "connection_key", "start_poses", "WHEEL_BASE",
+__all__ = ["Fleet", "MocapSample", "WheelCommand", "wheel_speeds", "connection_key", "start_poses", "floor_poses", "WHEEL_BASE",
            "WHEEL_RADIUS"]
 
 WHEEL_BASE = 0.08  # m, distance between the LEFT and RIGHT wheel contact lines (the module width)
@@ -66,7 +66,11 @@ def connection_key(a, face_a: Face, b, face_b: Face) -> tuple:
 
 def start_poses(plan) -> dict:
     """``id -> (x, y, theta)`` of every module and helper on the plan's floor (m, rad): a fleet's start."""
-    floor = plan.assignment.floor
+    return floor_poses(plan.assignment.floor)
+
+
+def floor_poses(floor) -> dict:
+    """``id -> (x, y, theta)`` of every module and helper of a :class:`~smores_cli.model.Floor` (m, rad)."""
     poses = {m: tuple(float(v) for v in floor.modules.pose(m)) for m in floor.modules.ids}
     poses.update({h: tuple(float(v) for v in floor.helpers.pose(h)) for h in floor.helpers.ids})
     return poses

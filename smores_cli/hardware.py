@@ -14,6 +14,7 @@ from __future__ import annotations
 from .errors import InputError
 from .executive import require_routes
 from .fleet import start_poses
+from .io.documents import read_initial_connections
 from .model import id_key
 from .session import run_session
 
@@ -53,6 +54,7 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
                          expected=f"every module and helper of the plan ({len(need)})")
     width = plan.assignment.unfolding.topology.module_width
+    initial, undock = read_initial_connections(plan_doc)  # a reconfiguration: the modules start connected
     with UdpFleet(fleet_doc, key=key, module_width=width) as fleet:
         return run_session(plan, plan_doc, fleet, world="udp", log_path=log_path, max_time=max_time,
-                           progress=progress)
+                           progress=progress, initial=initial, undock=undock)

@@ -216,3 +216,41 @@ def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
     assert report["interrupted"] is True and report["success"] is False
     assert err.decode().count("\n") == 1 and "Traceback" not in err.decode()
     assert read_run(tmp_path / "run.mcap").attachments["report.json"]["interrupted"] is True
+
+
+def test_a_reconfiguration_starts_docked_on_the_emulator_and_undocks_over_udp(tmp_path):
+    """`smores emulate --plan` holds a reconfiguration's initial connections; `smores execute` releases the ones
+    that must change first (Sec. 6.4), over UDP, and keeps the others."""
+    walker = EXAMPLES / "reconfigure-walker-to-arm"
+    (tmp_path / "anchor.yaml").write_text("modules:\n  1: {x: 0.0, y: 0.0, theta: 0.0}\n"
+                                          "helpers:\n  H: {x: 0.0, y: 0.9, theta: 0.0}\n")
+    r = run(["reconfigure", str(walker / "initial.yaml"), str(walker / "goal.yaml"), "--poses", "anchor.yaml",
+             "-o", "plan.json"], tmp_path)
+    assert r.rc == 0, r.err
+    plan_doc = json.loads((tmp_path / "plan.json").read_text())
+    initial, undock = docs.read_initial_connections(plan_doc)
+    assert undock and len(undock) < len(initial)
+    emulate = subprocess.Popen([str(SMORES), "emulate", "--plan", "plan.json", "--fleet-out", "fleet.yaml",
+                                "--state-out", "state.json"], cwd=tmp_path, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, env=ENV)
+    try:
+        _wait_for(tmp_path / "fleet.yaml")
+        r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap", "--max-time", "3"], tmp_path)
+    finally:
+        emulate.send_signal(signal.SIGINT)
+        emulate.communicate(timeout=10)
+    assert r.rc == 1 and "3" in r.err  # stopped by --max-time long before the goal is assembled
+    log = read_run(tmp_path / "run.mcap")
+    assert sorted(e["module"] for e in log.events if e["kind"] == "undock") == \
+        sorted(connection_key(*c)[0] for c in undock)
+    held = _held(json.loads((tmp_path / "state.json").read_text()))
+    assert held == {connection_key(*c) for c in initial} - {connection_key(*c) for c in undock}
+
+
+def test_emulate_takes_poses_or_a_plan_not_both(tmp_path):
+    (tmp_path / "p.yaml").write_text(PAIR_POSES)
+    for args in (["emulate", "--fleet-out", "f.yaml"],
+                 ["emulate", "p.yaml", "--plan", "p.yaml", "--fleet-out", "f.yaml"]):
+        r = run(args, tmp_path)
+        assert r.rc == 2 and "either POSES or --plan" in r.err
+        assert not (tmp_path / "f.yaml").exists()
