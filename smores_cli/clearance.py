@@ -23,16 +23,21 @@ its four neighbours meanwhile (the diagonal ones, ``w sqrt(2)`` away, are
 clear).  What is not on the lattice (a module on the floor at any heading, a
 helper) closes every node within ``w sqrt(2)`` of it.
 
-Goal.  The packed modules park outside their bounding box, on parking
-places ``spacing`` apart (2 w by default: every ``ceil(spacing / w)``-th node
-along both axes, at least ``spacing`` from the box and from every body that
-stays), and stay there; from there they join the routing grid like any
-module on the floor (:mod:`smores_cli.joining`).  Modules are planned one at
-a time by prioritised planning (Silver 2005) with A* in space-time, the
-outermost first, and the parking places are filled from the outermost ring
-in, so that nobody leaving later has to squeeze between modules parked
-before it.  A module without a way out yet is tried again once the others
-have theirs, since it may leave through the places they vacate.
+Goal.  Each packed module parks where every other body (the structure, what
+is off the lattice, the other packed modules where they stand or have
+parked) is at least ``spacing`` away (2 w by default), and half a module
+farther from the other packed modules' starts, so as to leave their ways out
+open; from there it joins the routing grid like any module on the floor
+(:mod:`smores_cli.joining`).  Modules are planned one at a time by
+prioritised planning (Silver 2005) with A* in space-time, the outermost
+first, each to the first such place it reaches.  A module without a way out
+yet is tried again once the others have theirs, since it may leave through
+the places they vacate; a module still shut in goes first in a second
+round.  Large blocks (tens of modules) can wall their middle in with modules
+parked just outside: then the parking places are fixed ones outside the
+packed modules' bounding box, ``ceil(spacing / w)`` nodes apart, filled from
+the outermost ring in, so that nobody leaving later has to squeeze between
+modules parked before it (slower, never walled in).
 
 References
 ----------
@@ -189,19 +194,24 @@ def clearance_moves(starts: dict, structure, kin, width: float, spacing: float |
     lat.closed = closed
     lat.no_turn = set(closed) | {(i + di, j + dj) for i, j in on_lattice for di, dj in _NEIGHBOURS}
     if len(fixed):
-        near = cKDTree(fixed).query_ball_point(np.array([lat.xy(n) for n in slots]), spacing - 1e-9,
+        crowd = cKDTree(fixed).query_ball_point(np.array([lat.xy(n) for n in slots]), spacing - 1e-9,
                                                return_length=True)
-        slots = [n for n, c in zip(slots, near) if not c]
+        slots = [n for n, c in zip(slots, crowd) if not c]
     slots = [n for n in slots if n not in closed]
     node0 = {e: lat.node(*starts[e][:2]) for e in agents}
     centre = ij.mean(axis=0)
     order = sorted(agents, key=lambda e: (-round(float(np.hypot(*(np.array(node0[e]) - centre))), 9), id_key(e)))
-    for _ in range(4):  # a module shut in by the others goes first next time
-        paths, stuck = _plan(lat, order, node0, starts, slots, turn_steps)
+    paths = None
+    for near, tries in ((True, 2), (False, 4)):  # nearest places first, then rings from the outside in
+        attempt = order
+        for _ in range(tries):  # a module shut in by the others goes first next time
+            paths, stuck = _plan(lat, attempt, node0, starts, slots, turn_steps, fixed, spacing, near)
+            if paths is not None:
+                break
+            attempt = stuck + [e for e in attempt if e not in stuck]
         if paths is not None:
             break
-        order = stuck + [e for e in order if e not in stuck]
-    else:
+    if paths is None:
         raise PlanningError(f"module {stuck[0]!r} is shut in: no clearance move lets it out of the packed "
                             "modules around it", field="modules", subject="poses")
     k_end = max(p[-1][2] for p in paths.values())
@@ -239,13 +249,17 @@ def _depth(lat, node) -> int:
     return max(i0 - node[0], node[0] - i1, j0 - node[1], node[1] - j1, 0)
 
 
-def _plan(lat, order, node0, starts, slots, turn_steps) -> tuple:
+def _plan(lat, order, node0, starts, slots, turn_steps, fixed, spacing, near) -> tuple:
     """Prioritised planning in ``order`` on a cleared ``lat``: ``(paths, None)``, or ``(None, stuck)``.
 
-    Parking places are filled from the outermost ring in, so that the modules
-    leaving later never have to pass between parked ones.  A module with no
-    way out is tried again after the others; ``stuck`` are those left when a
-    whole round frees none.
+    With ``near`` each module parks at the first node it reaches that is
+    ``spacing`` from every body and from where the other packed modules stand
+    or have parked, and half a module farther from their starts, so as to
+    leave their ways out open.  Otherwise parking places are the ``slots``,
+    filled from the outermost ring in, so that the modules leaving later never
+    have to pass between parked ones (slower, but it does not wall anybody
+    in).  A module with no way out is tried again after the others;
+    ``stuck`` are those left when a whole round frees none.
     """
     lat.body, lat.sweep, lat.last, lat.horizon = {}, {}, {}, 0
     lat.forever = {node0[e]: (0, e) for e in order}
@@ -254,17 +268,28 @@ def _plan(lat, order, node0, starts, slots, turn_steps) -> tuple:
     while queue:
         left = []
         for e in queue:
-            ring = max(_depth(lat, n) for n in free)
-            path = _search(lat, e, node0[e], starts[e][2], {n for n in free if _depth(lat, n) == ring}, ring,
-                           turn_steps)
-            if path is None:  # that ring's places are out of reach: any place will do
-                path = _search(lat, e, node0[e], starts[e][2], set(free), min(_depth(lat, n) for n in free),
-                               turn_steps)
+            if near:
+                attempts = [(lambda n, k, e=e: _clear(lat, n, k, e, fixed, spacing, node0), lambda n: 0)]
+            else:
+                ring = max(_depth(lat, n) for n in free)
+                outer = {n for n in free if _depth(lat, n) == ring}
+                low = min(_depth(lat, n) for n in free)
+                anywhere = set(free)
+                attempts = [(lambda n, k: n in outer and lat.last.get(n, -1) < k,
+                             lambda n: max(0, ring - _depth(lat, n))),
+                            (lambda n, k: n in anywhere and lat.last.get(n, -1) < k,  # that ring is out of reach
+                             lambda n: max(0, low - _depth(lat, n)))]
+            path = None
+            for goal, h in attempts:
+                path = _search(lat, e, node0[e], starts[e][2], goal, h, turn_steps)
+                if path is not None:
+                    break
             if path is None:
                 left.append(e)
                 continue
             _reserve(lat, e, path)
-            free.remove(path[-1][0])
+            if not near:
+                free.remove(path[-1][0])
             paths[e] = path
         if len(left) == len(queue):
             return None, left
@@ -272,17 +297,35 @@ def _plan(lat, order, node0, starts, slots, turn_steps) -> tuple:
     return paths, None
 
 
+def _clear(lat, node, k, me, fixed, spacing, origins) -> bool:
+    """``me`` may park at ``node`` from step ``k`` on (see :func:`_plan` with ``near``)."""
+    if lat.last.get(node, -1) >= k or node in lat.closed:
+        return False
+    p = lat.xy(node)
+    if len(fixed) and np.min(np.hypot(fixed[:, 0] - p[0], fixed[:, 1] - p[1])) < spacing - 1e-9:
+        return False
+    r2 = (spacing / lat.w) ** 2 - 1e-9
+    for n, (_, owner) in lat.forever.items():
+        if owner != me and (n[0] - node[0]) ** 2 + (n[1] - node[1]) ** 2 < r2:
+            return False
+    far = (spacing / lat.w + 0.5) ** 2 - 1e-9
+    for e, n in origins.items():
+        if e != me and (n[0] - node[0]) ** 2 + (n[1] - node[1]) ** 2 < far:
+            return False
+    return True
+
+
 def _axis(theta: float) -> int:
     return int(round(theta / (math.pi / 2))) % 2
 
 
-def _search(lat, me, start, theta, goals, ring, turn_steps):
-    """Earliest path ``[(node, axis, k), ...]`` from ``start`` to one of ``goals`` (all ``ring`` nodes out of
-    the box) where ``me`` can stay for good, or None: A* in space-time."""
+def _search(lat, me, start, theta, goal, h, turn_steps):
+    """Earliest path ``[(node, axis, k), ...]`` from ``start`` to a node where ``goal(node, k)`` holds, or
+    None: A* in space-time, ``h(node)`` a lower bound on the steps left."""
     a0 = _axis(theta)
     horizon = lat.horizon + turn_steps + 1
     seen = set()
-    h0 = max(0, ring - _depth(lat, start))
+    h0 = h(start)
     heap = [(h0, h0, 0, 0, start, a0)]
     parent = {(start, a0, 0): None}
     tick = 0
@@ -292,7 +335,7 @@ def _search(lat, me, start, theta, goals, ring, turn_steps):
         if key in seen:
             continue
         seen.add(key)
-        if node in goals and lat.last.get(node, -1) < k:  # nobody passes there later
+        if goal(node, k):
             out, s = [], (node, axis, k)
             while s is not None:
                 out.append(s)
@@ -312,8 +355,8 @@ def _search(lat, me, start, theta, goals, ring, turn_steps):
             if st not in parent and (st[0], st[1], min(st[2], horizon)) not in seen:
                 parent[st] = (node, axis, k)
                 tick += 1
-                h = max(0, ring - _depth(lat, st[0]))
-                heapq.heappush(heap, (st[2] + h, h, tick, st[2], st[0], st[1]))
+                hn = h(st[0])
+                heapq.heappush(heap, (st[2] + hn, hn, tick, st[2], st[0], st[1]))
     return None
 
 
