@@ -25,6 +25,7 @@ from .generation import SHAPES as _SHAPES, generate_floor as _generate_floor
 from .generation import generate_topology as _generate_topology
 from .io.instances import poses_yaml as _poses_yaml, topology_yaml as _topology_yaml
 from .validation import check_structure as _check_structure
+from .validation import overlapping
 from .validation import validate as validate_core
 
 __all__ = ["main"]
@@ -63,6 +64,18 @@ def _emit_text(text: str, output):
         if culprit is not None and not Path(culprit).name.startswith(f".{Path(output).name}."):  # not our temp file
             detail += f": {culprit}"
         raise InputError(f"cannot write: {detail}", file=output, expected="a writable file path") from None
+
+
+def _warn_overlaps(floor, width, src):
+    """One warning line per pair of cubes that intersect at their start poses (a likely typo in POSES)."""
+    helpers = set(floor.helpers.ids)
+    for a, b, depth in overlapping(floor, width):
+        field = f"{'helpers' if b in helpers else 'modules'}.{b}"
+        line = src.line_of(field)
+        where = f"{src.file}:{line}" if line else src.file
+        click.echo(f"smores: warning: {where}: {field}: {a!r} and {b!r} overlap by {depth * 1000:.1f} mm at their "
+                   f"start poses (cubes of side {width} m at these headings need their centres farther apart)",
+                   err=True)
 
 
 def _warn_dropped(topology):
@@ -168,6 +181,7 @@ def validate(topology, poses, spanning_tree, output):
     else:
         floor, psrc = load_poses(poses)
         unfolding = _core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc}).assignment.unfolding
+        _warn_overlaps(floor, unfolding.topology.module_width, psrc)
     _warn_dropped(unfolding.topology)
     _emit(docs.validation_document(unfolding, floor), output)
 
@@ -274,6 +288,7 @@ def plan(topology, poses, spanning_tree, routing, output):
     top, tsrc = load_topology(topology)
     floor, psrc = load_poses(poses)
     result = _core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc}, **routing)
+    _warn_overlaps(floor, top.module_width, psrc)
     _warn_dropped(result.assignment.unfolding.topology)
     _emit(docs.plan_document(result), output)
 

@@ -30,7 +30,7 @@ from .geometry import Face
 from .model import Floor, Topology, Unfolding
 from .unfolding import unfold
 
-__all__ = ["check_structure", "check_floor", "validate"]
+__all__ = ["overlapping", "check_structure", "check_floor", "validate"]
 
 
 def _topology_error(message, **kw):
@@ -182,3 +182,38 @@ def check_floor(floor: Floor, topology: Topology) -> None:
         (_, a), (gb, b) = ids[i], ids[j]
         raise _poses_error(f"{a!r} and {b!r} stand {dist[order[0]]:.4f} m apart, closer than the module width {w} m",
                          field=f"{gb}.{b}", expected=f"centres at least {w} m apart")
+
+
+def overlapping(floor: Floor, width: float, tolerance: float = 1e-3) -> list:
+    """Pairs of modules (and helpers) whose cubes intersect at their floor poses.
+
+    :func:`check_floor` only asks centres to be ``w`` apart (Sec. 4.2), which
+    two cubes at different headings may be and still overlap (they need up to
+    ``w sqrt(2)``).  Each pair closer than that is tested exactly as two
+    squares of side ``w`` (separating axis theorem); an overlap deeper than
+    ``tolerance`` (m; 1 mm by default, so that touching modules seen through
+    motion-capture noise pass) is reported.
+
+    Returns
+    -------
+    list of (a, b, depth)
+        Ids in floor order (modules, then helpers) and the overlap depth, metres.
+    """
+    ids = list(floor.modules.ids) + list(floor.helpers.ids)
+    poses = np.vstack([floor.modules.array, floor.helpers.array]) if ids else np.zeros((0, 3))
+    if len(ids) < 2:
+        return []
+    h = width / 2
+    out = []
+    for i, j in sorted(cKDTree(poses[:, :2]).query_pairs(r=width * math.sqrt(2))):
+        axes = [(math.cos(t), math.sin(t)) for t in (poses[i, 2], poses[j, 2])]
+        axes += [(-s, c) for c, s in axes]
+        d = poses[j, :2] - poses[i, :2]
+        depth = math.inf
+        for u in axes:
+            radius = sum(h * (abs(c * u[0] + s * u[1]) + abs(-s * u[0] + c * u[1]))
+                         for c, s in axes[:2])
+            depth = min(depth, radius - abs(d[0] * u[0] + d[1] * u[1]))
+        if depth > tolerance:
+            out.append((ids[i], ids[j], float(depth)))
+    return out

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -95,3 +97,34 @@ def test_ids_equal_as_text_are_one_module():
     floor = Floor(Poses((1, "1"), np.array([[0.0, 0, 0], [1.0, 0, 0]])), Poses((), np.zeros((0, 3))))
     with pytest.raises(InputError, match="module id '1' clashes with module id 1"):
         check_floor(floor, t)
+
+
+def _poses(rows, helpers=()):
+    return Floor(modules=Poses(tuple(range(len(rows))), np.array(rows, dtype=float)),
+                 helpers=Poses(tuple(h for h, _ in helpers), np.array([p for _, p in helpers], dtype=float).reshape(-1, 3)))
+
+
+def test_cubes_w_apart_at_other_headings_overlap():
+    """Centres 9 cm apart pass check_floor (> w), but a cube turned by 45 degrees reaches 0.09 - 0.04 sqrt(2) =
+    3.34 cm from the other's centre, 6.6 mm inside its face."""
+    from smores_cli.validation import overlapping
+
+    (a, b, depth), = overlapping(_poses([[0, 0, 0], [0.09, 0, math.pi / 4]]), 0.08)
+    assert (a, b) == (0, 1) and depth == pytest.approx(0.04 + 0.04 * math.sqrt(2) - 0.09)
+    assert overlapping(_poses([[0, 0, 0], [0.10, 0, math.pi / 4]]), 0.08) == []  # 0.0434 m: clear
+    assert overlapping(_poses([[0, 0, 0], [0.08, 0, 0]]), 0.08) == []  # touching side by side
+    assert overlapping(_poses([[0, 0, 0], [0.08, 0, 0.02]]), 0.08) == []  # 0.8 mm: within motion-capture noise
+    (a, b, _), = overlapping(_poses([[0, 0, 0]], helpers=[("H", [0.0, 0.09, 0.7])]), 0.08)
+    assert (a, b) == (0, "H")
+
+
+def test_plan_warns_of_overlapping_start_poses_and_still_plans(tmp_path):
+    from .test_cli import run
+
+    (tmp_path / "t.yaml").write_text("modules: [0, 1]\nconnections:\n  - {a: 1, face_a: BOTTOM, b: 0, face_b: TOP}\n")
+    (tmp_path / "p.yaml").write_text("modules:\n  0: {x: 0.0, y: 0.0, theta: 0.0}\n"
+                                     "  1: {x: 0.09, y: 0.0, theta: 0.7854}\n")
+    r = run(["plan", "t.yaml", "p.yaml", "--no-routes", "-o", "plan.json"], tmp_path)
+    assert r.rc == 0 and (tmp_path / "plan.json").exists()
+    lines = [ln for ln in r.err.splitlines() if "overlap" in ln]
+    assert len(lines) == 1 and lines[0].startswith("smores: warning: p.yaml:3: modules.1: 0 and 1 overlap by 6.6 mm")
