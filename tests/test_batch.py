@@ -62,6 +62,14 @@ def untimed(rows) -> list:
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
+def _copy_of(first, tmp_path) -> tuple:
+    """``(folder, out)``: the first batch's folder and a copy of its results in ``tmp_path / "out"``."""
+    folder, _ = first
+    out = tmp_path / "out"
+    subprocess.run(["cp", "-a", str(folder / "out"), str(out)], check=True)
+    return folder, out
+
+
 def stamps(folder: Path) -> dict:
     """(inode, mtime) of every run's row.json and plan.json: what a rerun would replace."""
     out = {}
@@ -128,9 +136,7 @@ def test_each_run_folder_redoes_with_plain_smores_plan(first):
 
 
 def test_resume_reruns_only_the_unfinished_runs(first, tmp_path):
-    folder, _ = first
-    out = tmp_path / "out"
-    subprocess.run(["cp", "-a", str(folder / "out"), str(out)], check=True)
+    folder, out = _copy_of(first, tmp_path)
     (tmp_path / "small.yaml").write_text(EXPERIMENT)
     before = stamps(out)
     gone = ["trees/n8-s1-paper", "mm/s0-pipelined", "rc-no-helper/s0-paper"]
@@ -151,9 +157,7 @@ def test_resume_reruns_only_the_unfinished_runs(first, tmp_path):
 
 
 def test_retry_failed_redoes_the_failed_runs_only(first, tmp_path):
-    folder, _ = first
-    out = tmp_path / "out"
-    subprocess.run(["cp", "-a", str(folder / "out"), str(out)], check=True)
+    folder, out = _copy_of(first, tmp_path)
     (tmp_path / "small.yaml").write_text(EXPERIMENT)
     before = stamps(out)
     assert smores("batch", "small.yaml", "-o", "out", "--retry-failed", cwd=tmp_path).returncode == 0
@@ -163,9 +167,7 @@ def test_retry_failed_redoes_the_failed_runs_only(first, tmp_path):
 
 
 def test_a_changed_input_reruns_its_runs(first, tmp_path):
-    folder, _ = first
-    out = tmp_path / "out"
-    subprocess.run(["cp", "-a", str(folder / "out"), str(out)], check=True)
+    folder, out = _copy_of(first, tmp_path)
     before = stamps(out)
     (tmp_path / "small.yaml").write_text(EXPERIMENT.replace("helpers: 2}", "helpers: 3}"))
     assert smores("batch", "small.yaml", "-o", "out", cwd=tmp_path).returncode == 0
