@@ -47,7 +47,7 @@ import yaml
 from .errors import InputError, SmoresError
 from .experiments import COLUMNS, RunSpec, auto_spread, failed_row, helpers_for, make_row, results_csv, \
     summary_markdown
-from .io.output import write_text
+from .io.output import dumps, write_text
 from .model import Kinematics
 
 __all__ = ["BatchResult", "Interrupted", "execute_run", "run_batch"]
@@ -207,7 +207,6 @@ def execute_run(spec: RunSpec) -> dict:
         ``run.mcap``, ``run.log``; those made before a failure).
     """
     from .io import documents as docs
-    from .io.output import dumps
     from .planning import plan as plan_core
 
     start = time.perf_counter()
@@ -439,7 +438,7 @@ def _store(out_dir: Path, spec: RunSpec, outcome: dict) -> None:
         for name, data in outcome["files"].items():
             _write(tmp / name, data)
         doc = {"format": "smores.run/1", "spec": spec.key(), "row": outcome["row"]}
-        _write(tmp / _ROW, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        _write(tmp / _ROW, dumps(doc))
         if final.exists():
             shutil.rmtree(final)
         os.replace(tmp, final)

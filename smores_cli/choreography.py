@@ -134,23 +134,9 @@ class _Planner:
     # -- moving idle entities out of the way ------------------------------------------------------------
     def follow(self, e, path):
         """Append a grid path (states from :func:`search`, held by :meth:`hold_path`) to ``e``'s track."""
-        ent, grid, tau = self.ent[e], self.grid, self.tau
-        tb = ent.track
-        first = None
-        for (k1, n1, a1), (k2, n2, a2) in zip(path[:-1], path[1:]):
-            if n2 != n1:
-                tb.wait_until(k1 * tau)
-                x, y = grid.xy(n2)
-                tb.goto(k2 * tau, x, y, tb.pose[2])
-                first = k1 if first is None else first
-            elif a2 != a1:
-                tb.wait_until(k1 * tau)
-                th = tb.pose[2]
-                tb.turn_to(min((th + math.pi / 2, th - math.pi / 2), key=abs), self.kin.turn_rate)
-                first = k1 if first is None else first
-        k, n, a = path[-1]
-        tb.wait_until(k * tau)
-        ent.node, ent.axis = n, a
+        ent = self.ent[e]
+        first = ent.track.follow_steps(path, self.grid.xy, self.tau, self.kin.turn_rate)
+        _, ent.node, ent.axis = path[-1]
         return first
 
     def evacuate(self, e, avoid: set) -> bool:

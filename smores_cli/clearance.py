@@ -66,7 +66,7 @@ def _aligned(theta: float) -> bool:
     return abs(math.remainder(theta, math.pi / 2)) < _ON
 
 
-def packed(starts: dict, structure: np.ndarray, width: float, spacing: float) -> list:
+def packed(starts: dict, structure: np.ndarray, spacing: float) -> list:
     """The entities of ``starts`` with another start or a structure centre closer than ``spacing`` (m)."""
     ids = sorted(starts, key=id_key)
     if not ids:
@@ -81,9 +81,9 @@ def packed(starts: dict, structure: np.ndarray, width: float, spacing: float) ->
 class _Lattice:
     """Reservations on the lattice ``o + w Z^2``: who holds which node in which step."""
 
-    def __init__(self, origin, width, closed, no_turn):
+    def __init__(self, origin, width):
         self.o, self.w = np.asarray(origin, dtype=float), float(width)
-        self.closed, self.no_turn = closed, no_turn  # static: nodes nobody may hold / turn on
+        self.closed, self.no_turn = set(), set()  # static: nodes nobody may hold / turn on
         self.body = {}  # (node, k) -> owner
         self.sweep = {}  # (node, k) -> owner turning next to it
         self.forever = {}  # node -> (since, owner): parked, or standing at its start until planned
@@ -160,12 +160,12 @@ def clearance_moves(starts: dict, structure, kin, width: float, spacing: float |
     w = float(width)
     spacing = 2 * w if spacing is None else float(spacing)
     structure = np.asarray(structure, dtype=float).reshape(-1, 2)
-    crowded = [e for e in packed(starts, structure, w, spacing) if _aligned(starts[e][2])]
+    crowded = [e for e in packed(starts, structure, spacing) if _aligned(starts[e][2])]
     if not crowded:
         return {}, 0.0
     tau = w / kin.speed
     turn_steps = max(1, math.ceil((math.pi / 2) / kin.turn_rate / tau - 1e-9))
-    lat = _Lattice(starts[crowded[0]][:2], w, set(), set())
+    lat = _Lattice(starts[crowded[0]][:2], w)
     agents = [e for e in crowded if lat.node(*starts[e][:2]) is not None]  # others stand where they are
     on_lattice, round_ = [], []  # bodies that never move during the clearance
     for e in sorted(starts, key=id_key):
@@ -218,15 +218,7 @@ def clearance_moves(starts: dict, structure, kin, width: float, spacing: float |
     tracks = {}
     for e in agents:
         tb = TrackBuilder(0.0, *starts[e])
-        for (n1, a1, k1), (n2, a2, k2) in zip(paths[e][:-1], paths[e][1:]):
-            if n2 != n1:
-                tb.wait_until(k1 * tau)
-                x, y = lat.xy(n2)
-                tb.goto(k2 * tau, x, y, tb.pose[2])
-            elif a2 != a1:
-                tb.wait_until(k1 * tau)
-                th = tb.pose[2]
-                tb.turn_to(min((th + math.pi / 2, th - math.pi / 2), key=abs), kin.turn_rate)
+        tb.follow_steps([(k, n, a) for n, a, k in paths[e]], lat.xy, tau, kin.turn_rate)
         tb.wait_until(k_end * tau)
         tracks[e] = tb
     return tracks, k_end * tau

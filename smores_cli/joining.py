@@ -79,7 +79,7 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
     slot = (3 * math.pi / 4) / kin.turn_rate + radius / kin.speed
     structure = np.zeros((0, 2)) if structure is None else np.asarray(structure, dtype=float).reshape(-1, 2)
     # a cube turning in place sweeps w / sqrt(2): modules closer than w sqrt(2) (touching) step apart first
-    tight = bool(packed(starts, structure, width, width * math.sqrt(2)))
+    tight = bool(packed(starts, structure, width * math.sqrt(2)))
     spacings = (2 * width, 3 * width, None) if tight else (None, 2 * width, 3 * width)
     stuck = None
     for spacing in spacings:

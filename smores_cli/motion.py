@@ -88,6 +88,27 @@ class TrackBuilder:
         d = (phi - th + math.pi / 2) % math.pi - math.pi / 2  # in [-pi/2, pi/2)
         self.turn_to(th + d, turn_rate)
 
+    def follow_steps(self, steps, xy, tau: float, turn_rate: float):
+        """Append a timed path on a grid or lattice: ``steps`` are ``(k, node, axis)`` states, step ``k``
+        starting at ``k * tau`` (s); between two states the module drives to ``xy(node)`` (m) with its heading
+        held, or turns a quarter in place (the shorter way, at ``turn_rate`` rad/s), or waits.  Ends standing
+        at the last state's time.  Returns the first step in which it moves, or None."""
+        first = None
+        for (k1, n1, a1), (k2, n2, a2) in zip(steps[:-1], steps[1:]):
+            if n2 != n1:
+                self.wait_until(k1 * tau)
+                x, y = xy(n2)
+                self.goto(k2 * tau, x, y, self.pose[2])
+            elif a2 != a1:
+                self.wait_until(k1 * tau)
+                th = self.pose[2]
+                self.turn_to(min((th + math.pi / 2, th - math.pi / 2), key=abs), turn_rate)
+            else:
+                continue
+            first = k1 if first is None else first
+        self.wait_until(steps[-1][0] * tau)
+        return first
+
     def array(self) -> np.ndarray:
         return np.array(self.rows, dtype=float)
 

@@ -200,9 +200,9 @@ def overlapping(floor: Floor, width: float, tolerance: float = 1e-3) -> list:
         Ids in floor order (modules, then helpers) and the overlap depth, metres.
     """
     ids = list(floor.modules.ids) + list(floor.helpers.ids)
-    poses = np.vstack([floor.modules.array, floor.helpers.array]) if ids else np.zeros((0, 3))
     if len(ids) < 2:
         return []
+    poses = np.vstack([floor.modules.array, floor.helpers.array])
     h = width / 2
     out = []
     for i, j in sorted(cKDTree(poses[:, :2]).query_pairs(r=width * math.sqrt(2))):

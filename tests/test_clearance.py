@@ -58,7 +58,7 @@ def _packed_structure(n, seed, kept):
 def test_packed_modules_step_apart_without_touching(n, seed, kept):
     starts, structure = _packed_structure(n, seed, min(kept, n - 1))
     tracks, t_end = clearance_moves(starts, structure, KIN, W)
-    assert set(tracks) == set(packed(starts, structure, W, 2 * W))
+    assert set(tracks) == set(packed(starts, structure, 2 * W))
     arrays = {e: tracks[e].array() if e in tracks else _standing(*starts[e]) for e in starts}
     fixed = [_standing(x, y) for x, y in structure]
     for e, arr in arrays.items():

@@ -36,3 +36,16 @@ def test_track_builder_respects_speed_and_turn_rate():
     # driving happens along the heading axis (forwards or backwards): differential drive, Eq. 4
     heading = rows[1, 3]
     assert abs(math.sin(math.atan2(1, 1) - heading)) < 1e-12
+
+
+def test_follow_steps_drives_turns_and_waits_on_the_step_clock():
+    """(k, node, axis) states 0.5 s apart: wait a step, drive one cell with the heading held, turn a quarter
+    the shorter way, then stand until the last state's time; the first move is reported."""
+    tb = TrackBuilder(0.0, 0.0, 0.0, 0.1)
+    steps = [(0, (0, 0), 0), (1, (0, 0), 0), (2, (1, 0), 0), (4, (1, 0), 1), (6, (1, 0), 1)]
+    first = tb.follow_steps(steps, lambda n: (0.1 * n[0], 0.1 * n[1]), 0.5, math.pi)
+    rows = tb.array()
+    assert first == 1
+    turned = 0.1 - math.pi / 2  # nearer zero than 0.1 + pi / 2
+    assert np.allclose(rows, [[0.0, 0.0, 0.0, 0.1], [0.5, 0.0, 0.0, 0.1], [1.0, 0.1, 0.0, 0.1],
+                              [1.5, 0.1, 0.0, turned], [3.0, 0.1, 0.0, turned]])
