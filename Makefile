@@ -16,7 +16,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev,sim,cluster]'
 	@touch $@
 
+# The layer contract (pyproject.toml), the linter, then the suite.
 test: install
+	$(BIN)/lint-imports
+	$(BIN)/ruff check .
 	$(BIN)/pytest
 
 DEMO := out/mobile-manipulator

@@ -2,10 +2,10 @@
 
 Run by ``make bench``.  ``smores emulate`` serves a random 100-module floor
 (one helper per ten modules) in its own process on loopback; in this process
-the executive runs a routed plan of it on :class:`smores_cli.udp_fleet.UdpFleet`
+the executive runs a routed plan of it on :class:`smores_cli.execution.link.udp_fleet.UdpFleet`
 for ``--seconds`` of wall time at 40 Hz.  Reported: ticks, CPU seconds of this
 process (the executive, the codec, the sockets; the emulator's CPU is its own)
-per tick, and the share of the 25 ms period it uses.  Target (execute issue):
+per tick, and the share of the 25 ms period it uses.  Target:
 <= 5 ms CPU per tick with 100 modules, so that 40 Hz holds.
 """
 
@@ -21,10 +21,11 @@ from pathlib import Path
 
 import yaml
 
-from smores_cli.executive import execute
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.execution.executive import execute
+from smores_cli.execution.link.udp_fleet import UdpFleet
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.planning import plan
-from smores_cli.udp_fleet import UdpFleet
 
 SMORES = Path(sys.executable).parent / "smores"
 

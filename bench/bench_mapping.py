@@ -2,14 +2,14 @@
 
 For each size n, ``--pairs`` random pairs of trees (``random_topology(n, s)``
 as G_i, ``random_topology(n, 10_000 + s)`` as G_g, pairs whose grown sizes
-differ skipped) are mapped by :func:`smores_cli.mapping.exact_mapping` (up to
+differ skipped) are mapped by :func:`smores_cli.core.mapping.exact_mapping` (up to
 ``--exact-max`` modules, ``--time-limit`` seconds each) and by
-:func:`smores_cli.mapping.greedy_mapping`.  The table gives wall seconds
+:func:`smores_cli.core.mapping.greedy_mapping`.  The table gives wall seconds
 (median; the exact time includes the heuristic it starts from), the fraction
 proven optimal within the time limit and within 2 s, the connections kept
 (mean) and the heuristic's optimality gap ``(exact - greedy) / max(exact, 1)``
 over the proven pairs (mean and max).  Larger sizes run the heuristic alone.
-This is what chose :data:`smores_cli.mapping.EXACT_LIMIT`: the largest size
+This is what chose :data:`smores_cli.core.mapping.EXACT_LIMIT`: the largest size
 whose pairs were all proven within 2 s.
 
 Markdown table on stdout, progress on stderr.
@@ -22,9 +22,9 @@ import statistics
 import sys
 import time
 
-from smores_cli.errors import PlanningError
-from smores_cli.generation import random_topology
-from smores_cli.mapping import exact_mapping, face_pair_bound, greedy_mapping
+from smores_cli.core.errors import PlanningError
+from smores_cli.core.mapping import exact_mapping, face_pair_bound, greedy_mapping
+from smores_cli.experiments.generation import random_topology
 
 
 def pairs_of(n: int, count: int):

@@ -3,8 +3,8 @@
 Run as ``make bench``, i.e. ``.venv/bin/python bench/bench_plan.py``.
 
 For each size n (``--sizes``) a random valid instance is generated with
-:func:`smores_cli.generation.random_topology` and
-:func:`smores_cli.generation.random_floor` (two helpers) and written, before
+:func:`smores_cli.experiments.generation.random_topology` and
+:func:`smores_cli.experiments.generation.random_floor` (two helpers) and written, before
 any timing starts, as the user-facing ``topology.yaml`` and ``poses.yaml`` in a
 temporary directory.  Then:
 
@@ -16,7 +16,7 @@ temporary directory.  Then:
   CLI is run ``max(2, --repeat)`` times; the best (smallest) time is reported.
 * **peak RSS MiB** - the child's peak resident set size, from ``os.wait4``
   (``ru_maxrss`` is KiB on Linux), in MiB (2**20 bytes); the largest over the runs.
-* **assign s** - seconds of :func:`smores_cli.assignment.assign` alone, in this
+* **assign s** - seconds of :func:`smores_cli.core.assignment.assign` alone, in this
   process, on the same instance already validated and unfolded (best of
   ``--repeat``).  The lazily imported solver module (POT) is imported before
   timing, so this is the algorithm's cost only; the CLI pays the import too.
@@ -25,7 +25,7 @@ temporary directory.  Then:
   Each run is a fresh interpreter with its own hash seed.
 
 Progress goes to stderr; a Markdown table followed by the targets of the
-performance issue (1000 modules <= 1.5 s; 5000 modules <= 20 s with <= 2 GiB
+planning targets (1000 modules <= 1.5 s; 5000 modules <= 20 s with <= 2 GiB
 peak RSS, both wall time of ``smores plan``) goes to stdout and, with
 ``--out``, to a Markdown file.
 """
@@ -46,10 +46,11 @@ from pathlib import Path
 
 import yaml
 
-from smores_cli.assignment import assign
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.model import Floor, Poses, Topology
-from smores_cli.validation import validate
+from smores_cli.core.assignment import assign
+from smores_cli.core.model import Floor, Poses, Topology
+from smores_cli.core.validation import validate
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 
 HELPERS = 2
 """Helping modules on the floor (LEFT/RIGHT docks need one, Sec. 5.3.3)."""
@@ -59,7 +60,7 @@ TARGETS = (
     (1000, 1.5, None),
     (5000, 20.0, 2048.0),
 )
-"""Targets of the performance issue."""
+"""The planning targets."""
 
 
 @dataclass
@@ -184,10 +185,10 @@ def bench_size(n: int, seed: int, repeat: int, smores: str, workdir: Path) -> Re
 
 
 def report(results: list, seed: int, repeat: int) -> str:
-    """The Markdown table of ``results`` and the issue's targets."""
+    """The Markdown table of ``results`` and the targets."""
     lines = [
-        f"seed {seed}, {HELPERS} helpers, best of {max(2, repeat)} CLI runs; "
-        f"Python {platform.python_version()}, {os.cpu_count()} CPUs, {platform.machine()}",
+        (f"seed {seed}, {HELPERS} helpers, best of {max(2, repeat)} CLI runs; "
+        f"Python {platform.python_version()}, {os.cpu_count()} CPUs, {platform.machine()}"),
         "",
         "| modules | plan wall s | peak RSS MiB | assign s | groups | deterministic |",
         "|--------:|------------:|-------------:|---------:|-------:|:-------------:|",

@@ -1,4 +1,4 @@
-"""UDP protocol benchmark: encode and decode rates of :mod:`smores_cli.protocol`.
+"""UDP protocol benchmark: encode and decode rates of :mod:`smores_cli.execution.link.protocol`.
 
 Reported per message (a Wheel command, a State report, a 50-record Mocap
 datagram) and per mode (no key; HMAC-SHA256 with a key): the datagram size,
@@ -15,8 +15,15 @@ import argparse
 import sys
 import time
 
-from smores_cli.geometry import Face
-from smores_cli.protocol import Mocap, PoseRecord, State, Wheel, decode, encode
+from smores_cli.core.geometry import Face
+from smores_cli.execution.link.protocol import (
+    Mocap,
+    PoseRecord,
+    State,
+    Wheel,
+    decode,
+    encode,
+)
 
 KEY = b"bench-shared-key-0123456789abcdef"
 
@@ -54,8 +61,8 @@ def main(argv=None) -> int:
         for key in (None, KEY):
             data = encode(module, 1, body, key)
             assert type(decode(data, key).body) is type(body)
-            enc = rate(lambda: encode(module, 1, body, key), args.seconds)
-            dec = rate(lambda: decode(data, key), args.seconds)
+            enc = rate(lambda module=module, body=body, key=key: encode(module, 1, body, key), args.seconds)
+            dec = rate(lambda data=data, key=key: decode(data, key), args.seconds)
             size = len(data)
             print(f"| {name} | {'HMAC' if key else 'none'} | {size} | {enc:,.0f} | {enc * size / 1e6:.1f} | "
                   f"{dec:,.0f} | {dec * size / 1e6:.1f} |")

@@ -4,7 +4,7 @@ For each size n, ``--pairs`` random pairs (``random_topology(n, s)`` as G_i,
 ``random_topology(n, s + 50)`` as G_g, s = 0, 1, ...; one helper 1.1 m off)
 are planned with routes by :func:`smores_cli.reconfiguration.reconfigure`.
 The undocked modules start packed where they were docked and step apart by
-clearance moves (:mod:`smores_cli.clearance`) before they join the routing
+clearance moves (:mod:`smores_cli.motion.clearance`) before they join the routing
 grid.  The table gives the pairs planned, the undocks (mean), planning wall
 seconds (median), the length of the clearance phase (median, s: when the
 last packed module has parked) and the planned makespan (median, s).  With
@@ -24,15 +24,15 @@ import time
 
 import numpy as np
 
-from smores_cli import joining
-from smores_cli.errors import SmoresError
-from smores_cli.generation import random_topology
-from smores_cli.model import Poses
+from smores_cli.core.errors import SmoresError
+from smores_cli.core.model import Poses
+from smores_cli.experiments.generation import random_topology
+from smores_cli.motion import joining
 from smores_cli.reconfiguration import reconfigure
 
 
 def _clearance_spy():
-    """Wrap :func:`smores_cli.joining.clearance_moves` to record the end of each clearance phase (s)."""
+    """Wrap :func:`smores_cli.motion.joining.clearance_moves` to record the end of each clearance phase (s)."""
     seen, inner = [], joining.clearance_moves
 
     def spy(*args, **kwargs):
@@ -76,15 +76,16 @@ def main(argv=None) -> int:
             clear.append(max([t for t in seen if t > 0], default=0.0))
             span.append(r.plan.choreography.makespan)
             if args.simulate and n <= args.sim_max:
+                from smores_cli.execution.sim.simulate import simulate
                 from smores_cli.io.documents import reconfiguration_document
-                from smores_cli.simulation import simulate
 
                 doc = reconfiguration_document(r)
                 report = simulate(r.plan, doc)
                 sims += bool(report["success"])
                 if report["success"]:
                     ratio.append(report["makespan"] / r.plan.choreography.makespan)
-        med = (lambda xs, f="{:.1f}": f.format(statistics.median(xs)) if xs else "-")
+        def med(xs, f="{:.1f}"):
+            return (f.format(statistics.median(xs)) if xs else "-")
         row = (f"| {n} | {done}/{args.pairs} | {statistics.mean(undocks) if undocks else 0:.1f} | "
                f"{med(wall, '{:.2f}')} | {med(clear)} | {med(span)} |")
         if args.simulate:

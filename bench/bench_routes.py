@@ -1,14 +1,14 @@
 """Routing benchmark: makespan of the pipelined vs the paper schedule, and planning time with routes.
 
 Run by ``make bench``.  Random valid instances come from
-:mod:`smores_cli.generation`, with one helper per ten modules (at least two).
+:mod:`smores_cli.experiments.generation`, with one helper per ten modules (at least two).
 
 * **Table 1** (``--sizes``, ``--seeds`` instances each, in process): routes
   with both schedules; how many instances were routed (failures are counted,
   not hidden, and printed on stderr), the median makespan ratio pipelined /
   paper over instances both routed, the median makespan over
   :func:`lower_bound` (a true lower bound) and over :func:`chain_sum` (the
-  issue's formula, not a bound for pipelined schedules), and the median
+  chain-sum formula, not a bound for pipelined schedules), and the median
   routing time (s, wall, :func:`smores_cli.planning.route_plan` incl. the
   safety check).
 * **Table 2** (``--scale``): the real CLI ``smores plan`` (routed, pipelined)
@@ -28,9 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from smores_cli.errors import PlanningError
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.model import Kinematics
+from smores_cli.core.errors import PlanningError
+from smores_cli.core.model import Kinematics
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.planning import plan, route_plan
 
 
@@ -55,7 +56,7 @@ def lower_bound(p, kin: Kinematics) -> float:
 
 
 def chain_sum(p, kin: Kinematics) -> float:
-    """The issue's formula, seconds: the longest dependency chain of (straight-line travel + approach + dock).
+    """The chain-sum formula, seconds: the longest dependency chain of (straight-line travel + approach + dock).
 
     Not a bound for pipelined schedules (travel overlaps the parents' docking);
     reported next to :func:`lower_bound` for comparison.
@@ -113,7 +114,13 @@ def _median(xs) -> str:
 
 def scaling(sizes, seed: int, helpers) -> None:
     """Table 2: the real CLI, ``smores plan`` (routed, pipelined) as a child process: wall s and peak RSS."""
-    from bench_plan import poses_document, run_cli, smores_executable, topology_document, write_yaml
+    from bench_plan import (
+        poses_document,
+        run_cli,
+        smores_executable,
+        topology_document,
+        write_yaml,
+    )
 
     smores = smores_executable()
     print("| modules | helpers | smores plan wall s | peak RSS MiB | makespan s | plan JSON MB |")

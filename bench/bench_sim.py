@@ -4,7 +4,7 @@ Run by ``make bench``.  For the holonomic vehicle (9 modules, Task 2) the whole
 plan is simulated; for random trees of ``--sizes`` modules (one helper per
 ten) the first ``--window`` simulated seconds.  Reported per case: simulated
 seconds, wall seconds (executive + physics, in process, no log), and their
-ratio, the real-time factor.  Targets (simulate issue): >= 20x with 9 modules,
+ratio, the real-time factor.  Targets: >= 20x with 9 modules,
 >= 3x with 100 modules.
 
 ``--assemble`` instead runs random trees of ``--assemble-sizes`` modules (one
@@ -23,12 +23,13 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from smores_cli.executive import execute
-from smores_cli.fleet import start_poses
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.execution.executive import execute
+from smores_cli.execution.fleet import start_poses
+from smores_cli.execution.sim.world import PyBulletWorld
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io.files import load_poses, load_topology
 from smores_cli.planning import plan
-from smores_cli.sim.world import PyBulletWorld
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 

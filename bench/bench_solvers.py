@@ -1,11 +1,11 @@
 """Assignment solver benchmark: scipy's linear_sum_assignment against POT's network simplex.
 
 Run by ``make bench``.  For each size n, a random instance from
-:mod:`smores_cli.generation` is unfolded and placed as :func:`smores_cli.assignment.assign`
+:mod:`smores_cli.experiments.generation` is unfolded and placed as :func:`smores_cli.core.assignment.assign`
 would place it, giving the (n-1) x (n-1) matrix of centre distances (metres)
 of Sec. 5.1.  Both exact solvers run on the same matrix; the table reports
 seconds of solver time alone and checks that the optima agree.  This is what
-chose :data:`smores_cli.assignment.NETWORK_SIMPLEX_ABOVE`.
+chose :data:`smores_cli.core.assignment.NETWORK_SIMPLEX_ABOVE`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,11 @@ import ot
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-from smores_cli.assignment import root_module
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.geometry import compose
-from smores_cli.unfolding import unfold
+from smores_cli.core.assignment import root_module
+from smores_cli.core.geometry import compose
+from smores_cli.core.unfolding import unfold
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 
 
 def cost_matrix(n: int, seed: int) -> np.ndarray:

@@ -3,19 +3,26 @@
 ``plan = route(sequence(assign(unfold(validate(topology)), floor)))``; each
 step is also a CLI subcommand so the pipeline can be run piecewise through
 files.  Routed plans are verified by the independent checker
-(:mod:`smores_cli.checking`) before they are returned: a plan that collides
+(:mod:`smores_cli.verify.checking`) before they are returned: a plan that collides
 is never produced.
 """
 
 from __future__ import annotations
 
-from .assignment import assign
-from .errors import PlanningError
-from .model import Floor, Kinematics, Plan, Topology, Unfolding
-from .sequencing import sequence
-from .validation import check_floor, validate
+from smores_cli.core import (
+    Floor,
+    Kinematics,
+    Plan,
+    PlanningError,
+    Topology,
+    Unfolding,
+    assign,
+    check_floor,
+    sequence,
+    validate,
+)
 
-__all__ = ["plan", "assign_checked", "sequence_plan", "route_plan"]
+__all__ = ["assign_checked", "plan", "route_plan", "sequence_plan"]
 
 
 def assign_checked(unfolding: Unfolding, floor: Floor):
@@ -40,8 +47,10 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
     PlanningError
         If no schedule is found, or (a bug) the routes fail the safety check.
     """
-    from .checking import first_violation  # routing imports are kept off the plain planning path
-    from .choreography import choreograph
+    from smores_cli.motion import choreograph
+    from smores_cli.verify import (
+        first_violation,  # routing imports are kept off the plain planning path
+    )
 
     routed = choreograph(sequenced, kinematics, schedule, progress)
     violation = first_violation(routed)

@@ -2,7 +2,7 @@
 
 A reconfiguration from an initial configuration G_i to a goal G_g (Liu et
 al. 2019) is sped up by the assembly framework: with a mapping
-f: V_i -> V_g (:mod:`smores_cli.mapping`, as many connections kept as
+f: V_i -> V_g (:mod:`smores_cli.core.mapping`, as many connections kept as
 possible), every initial connection that is not kept is undocked first, so
 that the modules concerned are free; then the goal is assembled in parallel
 with Algorithm 2, the goal topology as target and f^-1 as the assignment,
@@ -28,14 +28,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fleet import connection_key
-from .geometry import Face, compose, frame_onto
-from .mapping import Mapping, best_mapping
-from .model import Assignment, Floor, Kinematics, Plan, Poses, Topology, id_key
-from .sequencing import sequence
-from .validation import validate
+from smores_cli.core import (
+    Assignment,
+    Face,
+    Floor,
+    Kinematics,
+    Mapping,
+    Plan,
+    Poses,
+    Topology,
+    best_mapping,
+    compose,
+    connection_key,
+    frame_onto,
+    id_key,
+    sequence,
+    validate,
+)
 
-__all__ = ["Undock", "Reconfiguration", "reconfigure"]
+__all__ = ["Reconfiguration", "Undock", "reconfigure"]
 
 
 @dataclass(frozen=True)
@@ -94,7 +105,7 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     helpers : Poses, optional
         Helping modules (Sec. 5.3.3) for LEFT/RIGHT docks (without any, such docks have no helper).
     exact_limit : int, optional
-        Passed to :func:`smores_cli.mapping.best_mapping`.
+        Passed to :func:`smores_cli.core.mapping.best_mapping`.
     routes, schedule, kinematics, progress
         As for :func:`smores_cli.planning.plan`.
 
@@ -136,7 +147,9 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     undock = tuple(Undock(c.a, c.face_a, c.b, c.face_b) for c in u_i.topology.connections if c not in kept_set)
     plan = Plan(assignment=assignment, groups=groups)
     if routes:
-        from .planning import route_plan  # routing imports are kept off the plain path
+        from smores_cli.planning import (
+            route_plan,  # routing imports are kept off the plain path
+        )
 
         plan = route_plan(plan, schedule, kinematics, progress)
     return Reconfiguration(initial=u_i.topology, mapping=m, undock=undock, plan=plan)

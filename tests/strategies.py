@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from smores_cli.geometry import Face
-from smores_cli.model import Connection, Topology
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import Connection, Topology
 
 FACES = list(Face)
 

@@ -6,13 +6,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from smores_cli.assembly_order import docking_order
-from smores_cli.errors import PlanningError
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.geometry import point_path_distance, relative
-from smores_cli.model import Connection, Face, Topology
+from smores_cli.core.errors import PlanningError
+from smores_cli.core.geometry import point_path_distance, relative
+from smores_cli.core.model import Connection, Face, Topology
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
+from smores_cli.motion.assembly_order import docking_order
+from smores_cli.motion.spacetime import Grid
 from smores_cli.planning import plan
-from smores_cli.spacetime import Grid
 
 
 def _inputs(topology, helpers=2):
@@ -114,9 +115,9 @@ def test_two_modules_facing_each_other_unconnected_cannot_be_assembled():
 def test_a_module_in_the_way_of_a_turn_docks_after_it_or_waits_for_it(n, seed):
     """A module in the way of another's turn on the spot at its staging point (a turning cube sweeps
     w/sqrt(2)) that docks later waits until the turning module is docked."""
-    from smores_cli.assembly_order import _Scene
+    from smores_cli.motion.assembly_order import _Scene
 
-    p, targets, actions, grid, result = _order(random_topology(n, seed))
+    _p, targets, actions, grid, result = _order(random_topology(n, seed))
     scene = _Scene(targets, grid, 0.08, 0.1)
     act = {a.module: a for a in actions}
     position = {m: i for i, m in enumerate(result.order)}

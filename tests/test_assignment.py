@@ -7,10 +7,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
-from smores_cli import assignment as assignment_module
-from smores_cli.assignment import assign, root_module, solve_assignment
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.unfolding import unfold
+from smores_cli.core import assignment as assignment_module
+from smores_cli.core.assignment import assign, root_module, solve_assignment
+from smores_cli.core.unfolding import unfold
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 
 from .conftest import load_task
 

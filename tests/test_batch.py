@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import os
 import signal
@@ -19,8 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from smores_cli.batch import execute_run, run_batch
-from smores_cli.io.experiment_file import load_experiment
+from smores_cli.experiment_runs import execute_run
+from smores_cli.experiments.batch import run_batch
+from smores_cli.experiments.experiment_file import load_experiment
 
 SMORES = Path(sys.executable).parent / "smores"
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -50,7 +52,7 @@ RUN_IDS = ["mm/s0-paper", "mm/s0-pipelined", "rc-no-helper/s0-paper", "rc-no-hel
 
 
 def smores(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([str(SMORES), *map(str, args)], cwd=cwd, capture_output=True, text=True, env=ENV,
+    return subprocess.run([str(SMORES), *map(str, args)], check=False, cwd=cwd, capture_output=True, text=True, env=ENV,
                           timeout=timeout)
 
 
@@ -157,7 +159,7 @@ def test_resume_reruns_only_the_unfinished_runs(first, tmp_path):
 
 
 def test_retry_failed_redoes_the_failed_runs_only(first, tmp_path):
-    folder, out = _copy_of(first, tmp_path)
+    _folder, out = _copy_of(first, tmp_path)
     (tmp_path / "small.yaml").write_text(EXPERIMENT)
     before = stamps(out)
     assert smores("batch", "small.yaml", "-o", "out", "--retry-failed", cwd=tmp_path).returncode == 0
@@ -167,7 +169,7 @@ def test_retry_failed_redoes_the_failed_runs_only(first, tmp_path):
 
 
 def test_a_changed_input_reruns_its_runs(first, tmp_path):
-    folder, out = _copy_of(first, tmp_path)
+    _folder, out = _copy_of(first, tmp_path)
     before = stamps(out)
     (tmp_path / "small.yaml").write_text(EXPERIMENT.replace("helpers: 2}", "helpers: 3}"))
     assert smores("batch", "small.yaml", "-o", "out", cwd=tmp_path).returncode == 0
@@ -182,7 +184,7 @@ def test_interrupted_batch_resumes(tmp_path):
         "run: plan\nseeds: {count: 5}\ninstances:\n  - {name: t, generate: {modules: 200, helpers: 20}}\n")
     p = subprocess.Popen([str(SMORES), "batch", "big.yaml", "-o", "out"], cwd=tmp_path, env=ENV,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # noqa: PLW1509 - SIGINT at its default in the child
     deadline = time.monotonic() + 60
     def finished_runs():  # pathlib's * also matches the hidden folder a run is built in before its rename
         return [f for f in (tmp_path / "out").glob("t/*/row.json") if not f.parent.name.startswith(".")]
@@ -275,7 +277,7 @@ def test_jobs_caps_the_runs_in_flight_on_a_cluster(tmp_path):
     def overlaps(folder: Path) -> int:
         spans = sorted(tuple(map(float, p.read_text().split())) for p in folder.glob("t/*/when.txt"))
         assert len(spans) == 4
-        return sum(b[0] < a[1] for a, b in zip(spans, spans[1:]))
+        return sum(b[0] < a[1] for a, b in itertools.pairwise(spans))
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
                       dashboard_address=None) as cluster:

@@ -6,10 +6,24 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.checking import KINDS, Violation, check_plan, closest_approach, first_violation
-from smores_cli.geometry import Face, wrap_angle
-from smores_cli.model import Choreography, Connection, Floor, Kinematics, Poses, ScheduledAction, Topology
+from smores_cli.core.geometry import Face, wrap_angle
+from smores_cli.core.model import (
+    Choreography,
+    Connection,
+    Floor,
+    Kinematics,
+    Poses,
+    ScheduledAction,
+    Topology,
+)
 from smores_cli.planning import plan
+from smores_cli.verify.checking import (
+    KINDS,
+    Violation,
+    check_plan,
+    closest_approach,
+    first_violation,
+)
 
 T, B, L = Face.TOP, Face.BOTTOM, Face.LEFT
 W = 0.08

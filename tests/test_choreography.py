@@ -1,6 +1,7 @@
 """The docking choreography against the safety contract, checked by the independent checker."""
 
 import dataclasses
+import itertools
 import json
 
 import numpy as np
@@ -8,13 +9,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from smores_cli.checking import check_plan
-from smores_cli.errors import PlanningError
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.core.errors import PlanningError
+from smores_cli.core.model import Kinematics
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
 from smores_cli.io.output import dumps
-from smores_cli.model import Kinematics
 from smores_cli.planning import plan
+from smores_cli.verify.checking import check_plan
 
 from .conftest import TASKS, load_task
 
@@ -119,12 +121,13 @@ def test_larger_random_trees_with_many_helpers_are_routed_safely(n, seed, mode):
     helpers = {s.helper for s in p.choreography.schedule if s.helper is not None}
     assert len(helpers) > 1  # several helpers work in parallel
     busy = sorted((s.pickup, s.release, s.helper) for s in p.choreography.schedule if s.helper is not None)
-    assert any(a[2] != b[2] and b[0] < a[1] for a, b in zip(busy[:-1], busy[1:]))  # overlapping in time
+    assert any(a[2] != b[2] and b[0] < a[1] for a, b in itertools.pairwise(busy))  # overlapping in time
 
 
 def test_a_broken_plan_is_never_returned(monkeypatch):
     # if the router ever produced a colliding plan, the built-in check refuses it
-    from smores_cli import choreography
+    import smores_cli.motion
+    from smores_cli.motion import choreography
 
     original = choreography.choreograph
 
@@ -135,7 +138,7 @@ def test_a_broken_plan_is_never_returned(monkeypatch):
         routes[a] = np.vstack([routes[a], [[routes[a][-1, 0] + 100, *routes[b][-1, 1:]]]])
         return dataclasses.replace(routed, choreography=dataclasses.replace(routed.choreography, routes=routes))
 
-    monkeypatch.setattr(choreography, "choreograph", colliding)
+    monkeypatch.setattr(smores_cli.motion, "choreograph", colliding)  # the name the planning use case imports
     with pytest.raises(PlanningError, match="safety check"):
         plan(*load_task("holonomic-vehicle"), routes=True)
 

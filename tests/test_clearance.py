@@ -1,5 +1,6 @@
 """Clearance moves: modules packed on their lattice step apart without touching, turning only when clear."""
 
+import itertools
 import math
 
 import numpy as np
@@ -7,12 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smores_cli.clearance import clearance_moves, packed
-from smores_cli.errors import PlanningError
-from smores_cli.generation import random_topology
-from smores_cli.model import Kinematics
-from smores_cli.motion import min_distance
-from smores_cli.validation import validate
+from smores_cli.core.errors import PlanningError
+from smores_cli.core.model import Kinematics
+from smores_cli.core.validation import validate
+from smores_cli.experiments.generation import random_topology
+from smores_cli.motion.clearance import clearance_moves, packed
+from smores_cli.motion.primitives import min_distance
 
 W = 0.08
 KIN = Kinematics()
@@ -25,7 +26,7 @@ def _standing(x, y, theta=0.0):
 def _turns(track):
     """``(t0, t1)`` of every stretch where the module turns in place."""
     out = []
-    for a, b in zip(track[:-1], track[1:]):
+    for a, b in itertools.pairwise(track):
         if abs(b[3] - a[3]) > 1e-9:
             assert np.allclose(a[1:3], b[1:3]), "a module only turns in place"
             out.append((a[0], b[0]))
@@ -33,7 +34,7 @@ def _turns(track):
 
 
 def _assert_drives_along_heading(track):
-    for a, b in zip(track[:-1], track[1:]):
+    for a, b in itertools.pairwise(track):
         d = b[1:3] - a[1:3]
         if np.hypot(*d) > 1e-12:
             assert abs(a[3] - b[3]) < 1e-12, "the heading is held while driving"

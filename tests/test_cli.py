@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import shlex
 import signal
 import subprocess
 import sys
@@ -49,15 +48,17 @@ def interruptible():
 
 def run(args, folder: Path, stdin: str | None = None) -> Result:
     """``smores ARGS`` in ``folder``."""
-    p = subprocess.run([str(SMORES), *args], cwd=folder, input=None if stdin is None else stdin.encode(),
+    p = subprocess.run([str(SMORES), *args], check=False, cwd=folder, input=None if stdin is None else stdin.encode(),
                        capture_output=True, env=ENV, timeout=120)
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
 
 
 def shell(command: str, folder: Path) -> Result:
-    """A bash pipeline (``pipefail``: any stage failing fails it); ``smores`` is the console script."""
-    script = "set -o pipefail; " + command.replace("smores", shlex.quote(str(SMORES)))
-    p = subprocess.run(["bash", "-c", script], cwd=folder, capture_output=True, env=ENV, timeout=120)
+    """A bash pipeline (``pipefail``: any stage failing fails it); ``smores`` is the console script, found first
+    on ``PATH`` (the command line is run as written: paths that contain "smores" stay as they are)."""
+    env = {**ENV, "PATH": os.pathsep.join([str(SMORES.parent), ENV.get("PATH", "")])}
+    p = subprocess.run(["bash", "-c", "set -o pipefail; " + command], check=False, cwd=folder, capture_output=True,
+                       env=env, timeout=120)
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
 
 

@@ -17,12 +17,13 @@ import pytest
 import yaml
 from scipy.spatial.distance import pdist
 
-from smores_cli.generation import SHAPES, generate_floor, generate_topology
-from smores_cli.geometry import Face
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import Connection, Floor, Poses, Topology
+from smores_cli.core.validation import validate
+from smores_cli.experiments.floors import generate_floor
+from smores_cli.experiments.generation import SHAPES, generate_topology
 from smores_cli.io.files import load_poses, load_topology
 from smores_cli.io.instances import poses_yaml, topology_yaml
-from smores_cli.model import Connection, Floor, Poses, Topology
-from smores_cli.validation import validate
 from tests.test_cli import assert_error, assert_no_output_file, run, shell
 
 TOPOLOGY = ["generate", "topology", "--modules", "12", "--seed", "4"]

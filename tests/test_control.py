@@ -7,7 +7,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.control import RouteCursor, adjust, aligned, reference, side_offset, track
+from smores_cli.execution.control import (
+    RouteCursor,
+    adjust,
+    aligned,
+    reference,
+    side_offset,
+    track,
+)
 
 
 def _drive(pose, v, om, dt):
@@ -60,7 +67,7 @@ def test_eq6_drives_y_and_theta_to_zero_at_their_rates():
     for _ in range(int(t_end / dt)):
         v, om = adjust(pose, goal, "y")
         pose = _drive(pose, v, om, dt)
-    done, xp, yp, thp = aligned(pose, goal, "y", tol_offset=1e-3, tol_heading=0.2)
+    done, _xp, yp, thp = aligned(pose, goal, "y", tol_offset=1e-3, tol_heading=0.2)
     assert yp == pytest.approx(yp0 * math.exp(-2 * t_end), rel=0.02)
     assert thp == pytest.approx(thp0 * math.exp(-t_end), rel=0.02)
     assert done
@@ -82,7 +89,7 @@ def test_adjust_rejects_an_unknown_axis():
 
 
 def test_clear_pose_adjustment_removes_y_without_closing_in_on_the_face():
-    from smores_cli.control import adjust_clear
+    from smores_cli.execution.control import adjust_clear
     goal = (0.0, 0.0, 0.0)
     pose = (-0.10, 0.0095, -0.027)  # Eq. 6 alone would drive forwards, onto the face, with y' barely moving
     assert adjust(pose, goal, "y")[0] > 0
@@ -94,7 +101,7 @@ def test_clear_pose_adjustment_removes_y_without_closing_in_on_the_face():
         xs.append(pose[0])
         if aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)[0]:
             break
-    done, xp, yp, thp = aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)
+    done, _xp, _yp, _thp = aligned(pose, goal, "y", tol_offset=0.003, tol_heading=0.02)
     assert done and max(xs) <= -0.10 + 1e-9  # it only ever backed away along its lane
 
 

@@ -4,12 +4,13 @@ import jsonschema
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.core.validation import validate
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
 from smores_cli.io.output import dumps
 from smores_cli.io.schemas import schema
 from smores_cli.planning import plan
-from smores_cli.validation import validate
 
 from .conftest import load_task
 
@@ -19,7 +20,7 @@ def _check(doc, name):
 
 
 def test_plan_document_has_the_contract_keys(task):
-    name, topology, floor = task
+    _name, topology, floor = task
     doc = docs.plan_document(plan(topology, floor))
     _check(doc, "plan")
     assert doc["format"] == "smores.plan/1" and doc["module_width"] == 0.08
@@ -50,7 +51,7 @@ def test_documents_round_trip_byte_identically(n, seed):
 
 
 def test_every_emitted_document_matches_its_schema(task):
-    name, topology, floor = task
+    _name, topology, floor = task
     u = validate(topology)
     _check(docs.unfolded_document(u), "unfolded")
     _check(docs.root_document(u), "root")
@@ -67,9 +68,10 @@ def test_schemas_are_valid_2020_12():
 
 
 def test_mixed_int_and_string_ids_survive_the_round_trip():
-    from smores_cli.geometry import Face
-    from smores_cli.model import Connection, Floor, Poses, Topology
     import numpy as np
+
+    from smores_cli.core.geometry import Face
+    from smores_cli.core.model import Connection, Floor, Poses, Topology
 
     t = Topology("mixed", 0.08, (0, "arm"), (Connection("arm", Face.TOP, 0, Face.BOTTOM),))
     floor = Floor(Poses(("a", 7), np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])), Poses((), np.zeros((0, 3))))

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 import yaml
 
-from smores_cli import protocol
-from smores_cli.emulator import WATCHDOG, Emulator, serve
-from smores_cli.errors import ExecutionError
-from smores_cli.fleet import wheel_speeds
-from smores_cli.geometry import Face
+from smores_cli.core.errors import ExecutionError
+from smores_cli.core.geometry import Face
+from smores_cli.execution.fleet import wheel_speeds
+from smores_cli.execution.link import protocol
+from smores_cli.execution.link.emulator import WATCHDOG, Emulator, serve
 
 FACING = {1: (0.0, 0.0, 0.0), 2: (0.082, 0.002, math.pi)}  # TOP faces 2 mm apart, inside the acceptance
 KEY = b"emulator test key"
@@ -56,7 +56,7 @@ class Client:
             self.sock.settimeout(max(1e-3, until - time.monotonic()))
             try:
                 data, _ = self.sock.recvfrom(65535)
-            except socket.timeout:
+            except TimeoutError:
                 break
             out.append(protocol.decode(data, key=self.key if key is None else key))
         return out

@@ -13,9 +13,9 @@ from collections import deque
 
 import pytest
 
-from smores_cli.geometry import Face
+from smores_cli.core.geometry import Face
+from smores_cli.core.validation import validate
 from smores_cli.io.files import load_topology
-from smores_cli.validation import validate
 
 from .conftest import EXAMPLES
 
@@ -79,7 +79,7 @@ def test_both_are_valid_trees_of_eleven_modules(initial, goal):
         assert sorted(t.modules) == list(range(1, 12))
         assert len(t.connections) == 10
         u = validate(t)  # tree, faces used once, unfolds with unique centres (Definition 1)
-        assert len(set((i, j) for i, j, _ in u.cells.values())) == 11
+        assert len({(i, j) for i, j, _ in u.cells.values()}) == 11
 
 
 def test_undocked_initial_connections_are_exactly_table_4s_undocks(initial, goal):
@@ -131,7 +131,7 @@ def test_roots(initial, goal):
     # tau_i = Module 1 cannot be the centre of the walker: 2, 4, 5, 6, 7 hang together by the
     # undocked connections, 2 is not joined to 1 (it is at goal depth 2), so the branch of 1
     # holding them has at least 6 > 11/2 modules; Algorithm 1 picks the spine module 3
-    depth, parent = bfs(initial, 1)
+    _depth, parent = bfs(initial, 1)
     branch = {m for m in initial.modules if m != 1 and _top(parent, m) == _top(parent, 2)}
     assert {2, 4, 5, 6, 7} < branch and len(branch) > len(initial.modules) / 2
     assert validate(initial).root == 3

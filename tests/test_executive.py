@@ -4,12 +4,14 @@ import math
 
 import pytest
 
-from smores_cli.errors import InputError
-from smores_cli.executive import execute
-from smores_cli.fleet import connection_key, start_poses
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.geometry import Face
-from smores_cli.ideal_fleet import IdealFleet
+from smores_cli.core.errors import InputError
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import connection_key
+from smores_cli.execution.executive import execute
+from smores_cli.execution.fleet import start_poses
+from smores_cli.execution.ideal_fleet import IdealFleet
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.planning import plan
 
 from .conftest import TASKS, load_task

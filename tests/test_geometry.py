@@ -5,8 +5,17 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.geometry import (Face, child_offset, compose, fit_rigid, frame_onto, parse_face, relative, segment_gaps,
-                                 wrap_angle)
+from smores_cli.core.geometry import (
+    Face,
+    child_offset,
+    compose,
+    fit_rigid,
+    frame_onto,
+    parse_face,
+    relative,
+    segment_gaps,
+    wrap_angle,
+)
 
 
 def test_face_frames_follow_fig5b_conventions():

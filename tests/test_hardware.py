@@ -13,12 +13,13 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from smores_cli import protocol
 from smores_cli.cli import main
-from smores_cli.emulator import Emulator
-from smores_cli.fleet import connection_key, start_poses
-from smores_cli.geometry import Face
-from smores_cli.hardware import execute_on_fleet
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import connection_key
+from smores_cli.execution.fleet import start_poses
+from smores_cli.execution.link import protocol
+from smores_cli.execution.link.emulator import Emulator
+from smores_cli.execution.link.execute import execute_on_fleet
 from smores_cli.io import documents as docs
 from smores_cli.io.runlog import read_run
 
@@ -74,7 +75,7 @@ def test_the_mobile_manipulator_assembles_through_loss_and_latency(tmp_path):
         r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"], tmp_path)
     finally:
         emulate.send_signal(signal.SIGINT)
-        out, err = emulate.communicate(timeout=10)
+        out, _err = emulate.communicate(timeout=10)
     assert r.rc == 0, r.err
     assert emulate.returncode == 0 and out == b""
     plan_doc = json.loads((tmp_path / "plan.json").read_text())
@@ -175,7 +176,7 @@ def test_a_module_that_goes_silent_stops_the_fleet_fast(tmp_path, what):
 
 
 def test_execute_through_the_cli_reports_failures_in_one_line(tmp_path):
-    plan, doc = _pair(tmp_path)
+    plan, _doc = _pair(tmp_path)
     emu = _emulator(plan, key=KEY)
     try:
         (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(emu.fleet_doc))
@@ -196,12 +197,12 @@ def test_execute_through_the_cli_reports_failures_in_one_line(tmp_path):
 
 
 def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
-    plan, doc = _pair(tmp_path)
+    plan, _doc = _pair(tmp_path)
     emu = _emulator(plan)
     try:
         (tmp_path / "fleet.yaml").write_text(yaml.safe_dump(emu.fleet_doc))
         proc = subprocess.Popen([str(SMORES), "execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"],
-                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default in the child
         deadline = time.monotonic() + 30
         while not any(abs(v) > 0 for v, _ in emu.fleet.cmd.values()):
             assert time.monotonic() < deadline and proc.poll() is None

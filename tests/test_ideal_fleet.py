@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from smores_cli.fleet import connection_key, wheel_speeds
-from smores_cli.geometry import Face
-from smores_cli.ideal_fleet import IdealFleet, mates
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import connection_key
+from smores_cli.execution.fleet import wheel_speeds
+from smores_cli.execution.ideal_fleet import IdealFleet, mates
 
 W = 0.08
 

@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smores_cli.generation import random_floor
-from smores_cli.joining import join_grid
-from smores_cli.model import Kinematics
-from smores_cli.motion import min_distance
-from smores_cli.spacetime import Grid
+from smores_cli.core.model import Kinematics
+from smores_cli.experiments.floors import random_floor
+from smores_cli.motion.joining import join_grid
+from smores_cli.motion.primitives import min_distance
+from smores_cli.motion.spacetime import Grid
 
 
 @settings(max_examples=15)
@@ -38,7 +38,7 @@ def test_a_packed_block_of_touching_modules_leaves_outermost_first():
     can only leave once its neighbours have; every leg still keeps w from every other."""
     grid = Grid(0.1, (-10, -10), (10, 10))
     starts = {i: (0.013 + 0.08 * (i % 3), 0.027 + 0.08 * (i // 3), 0.0) for i in range(9)}
-    tracks, nodes, t_end = join_grid(starts, grid, Kinematics(), 0.08, set())
+    tracks, nodes, _t_end = join_grid(starts, grid, Kinematics(), 0.08, set())
     assert len(set(nodes.values())) == 9
     arrays = {e: tb.array() for e, tb in tracks.items()}
     for a in arrays:

@@ -9,12 +9,18 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from smores_cli.errors import InputError, PlanningError
-from smores_cli.generation import random_topology
-from smores_cli.geometry import Face
-from smores_cli.mapping import (Mapping, best_mapping, exact_mapping, face_pair_bound, greedy_mapping,
-                                kept_connections)
-from smores_cli.model import Connection, Topology
+from smores_cli.core.errors import InputError, PlanningError
+from smores_cli.core.geometry import Face
+from smores_cli.core.mapping import (
+    Mapping,
+    best_mapping,
+    exact_mapping,
+    face_pair_bound,
+    greedy_mapping,
+    kept_connections,
+)
+from smores_cli.core.model import Connection, Topology
+from smores_cli.experiments.generation import random_topology
 
 from .strategies import trees
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.motion import TrackBuilder, min_distance
+from smores_cli.motion.primitives import TrackBuilder, min_distance
 
 coord = st.floats(-1, 1, allow_nan=False)
 
@@ -16,7 +16,7 @@ def test_min_distance_matches_dense_sampling(pa, pb):
     b = np.array([[i * 0.7 + 0.3, x, y, 0.0] for i, (x, y) in enumerate(pb)])
     d, t = min_distance(a, b)
     ts = np.linspace(0, max(a[-1, 0], b[-1, 0]), 20001)
-    pos = lambda r: np.column_stack([np.interp(ts, r[:, 0], r[:, 1]), np.interp(ts, r[:, 0], r[:, 2])])  # noqa: E731
+    pos = lambda r: np.column_stack([np.interp(ts, r[:, 0], r[:, 1]), np.interp(ts, r[:, 0], r[:, 2])])
     sampled = np.linalg.norm(pos(a) - pos(b), axis=1)
     assert d <= sampled.min() + 1e-12
     assert d >= sampled.min() - 1e-3  # sampling step bound

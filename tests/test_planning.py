@@ -3,11 +3,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
 from smores_cli.io.output import dumps
 from smores_cli.planning import plan
-
 
 
 def test_identical_inputs_give_byte_identical_plans(task):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from smores_cli.errors import InputError
+from smores_cli.core.errors import InputError
 from smores_cli.io.plots import KINDS, plot_run
 from smores_cli.io.runlog import RunLog, read_run
 from tests.test_runlog import write_synthetic

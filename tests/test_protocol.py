@@ -11,11 +11,29 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.errors import InputError
-from smores_cli.geometry import Face
-from smores_cli.protocol import (MAGIC, MAX_DATAGRAM, VERSION, Ack, BadDatagram, Connector, Datagram, Dof,
-                                 Heartbeat, Inbox, Mocap, MsgType, PoseRecord, State, Wheel, decode, encode,
-                                 mocap_datagrams, read_key)
+from smores_cli.core.errors import InputError
+from smores_cli.core.geometry import Face
+from smores_cli.execution.link.protocol import (
+    MAGIC,
+    MAX_DATAGRAM,
+    VERSION,
+    Ack,
+    BadDatagram,
+    Connector,
+    Datagram,
+    Dof,
+    Heartbeat,
+    Inbox,
+    Mocap,
+    MsgType,
+    PoseRecord,
+    State,
+    Wheel,
+    decode,
+    encode,
+    mocap_datagrams,
+    read_key,
+)
 
 KEY = b"0123456789abcdef-shared-secret"
 

@@ -7,11 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smores_cli.errors import InputError
-from smores_cli.fleet import connection_key
-from smores_cli.generation import random_topology
+from smores_cli.core.errors import InputError
+from smores_cli.core.model import Connection, Topology, connection_key
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
-from smores_cli.model import Connection, Topology
 from smores_cli.reconfiguration import reconfigure
 
 from .test_cli import run
@@ -20,7 +19,7 @@ from .test_cli import run
 def apply_actions(connections, undock, groups) -> set:
     """The connections after running ``undock`` then the docks of ``groups`` on ``connections``.
 
-    Every item is a :func:`~smores_cli.fleet.connection_key`; raises ``ValueError`` when an undock
+    Every item is a :func:`~smores_cli.execution.fleet.connection_key`; raises ``ValueError`` when an undock
     names a connection that is not there or a dock uses a face that is taken (an inconsistent plan).
     """
     held = {connection_key(*c) for c in connections}
@@ -191,7 +190,7 @@ def test_the_walker_to_arm_reconfiguration_routes_and_simulates(tmp_path):
 def test_routed_reconfigurations_of_random_trees_succeed(n, seeds):
     """Routed, every random pair plans: the undocked modules, packed where they were docked, step apart by
     clearance moves; every plan passed the safety check (route_plan) and still turns G_i into G_g."""
-    from smores_cli.model import Poses
+    from smores_cli.core.model import Poses
 
     for seed in seeds:
         initial, goal = random_topology(n, seed), random_topology(n, seed + 50)

@@ -2,10 +2,10 @@ import networkx as nx
 import pytest
 from hypothesis import given
 
-from smores_cli.geometry import Face
-from smores_cli.model import Connection, Topology
-from smores_cli.root_search import connector_counts, find_root
-from smores_cli.validation import check_structure
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import Connection, Topology
+from smores_cli.core.root_search import connector_counts, find_root
+from smores_cli.core.validation import check_structure
 
 from .conftest import load_task
 from .strategies import trees

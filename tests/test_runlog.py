@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from smores_cli.errors import InputError
+from smores_cli.core.errors import InputError
 from smores_cli.io.runlog import RunLog, read_run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def write_synthetic(path, modules=MODULES, helpers=(HELPER,), duration=DURATION,
                     report=True) -> dict:
     """Write a small run (modules + helper, poses at ``rate`` Hz); returns what was written."""
     ids = list(modules) + list(helpers)
-    n = int(round(duration * rate))
+    n = round(duration * rate)
     written = {"poses": {m: [] for m in ids}, "commands": {}, "alignment": {}, "events": [], "count": {}}
 
     def count(topic):
@@ -254,7 +254,7 @@ def test_cmd_and_alignment_validate_against_smores_schemas(synthetic):
 
 
 def test_poses_are_module_centres_with_heading_quaternions(synthetic):
-    path, w = synthetic
+    path, _w = synthetic
     _, messages = _messages(path)
     doc = next(d for _, c, d, m in messages if c.topic == "/modules/2/pose" and m.log_time == 1_500_000_000)
     x, y, th = _pose(2, 1.5)
@@ -297,7 +297,7 @@ def test_summary_statistics_count_every_message(synthetic):
     assert summary.statistics.channel_count == len(w["count"])  # each channel registered once
     assert summary.statistics.schema_count == 6  # each schema registered once
     assert summary.statistics.message_start_time == 0
-    assert summary.statistics.message_end_time == int(round((DURATION - 1 / RATE) * 1e9))
+    assert summary.statistics.message_end_time == round((DURATION - 1 / RATE) * 1e9)
 
 
 # --------------------------------------------------------------------------- atomic, interrupted
@@ -316,12 +316,11 @@ def test_nothing_at_path_until_closed(tmp_path):
 @pytest.mark.parametrize("exc", [RuntimeError("simulation blew up"), KeyboardInterrupt()])
 def test_interrupted_run_still_leaves_a_readable_log(tmp_path, exc):
     path = tmp_path / "sub" / "run.mcap"
-    with pytest.raises(type(exc)):
-        with RunLog(path, [1, "H0"], helpers=["H0"]) as log:
-            for i in range(30):
-                log.pose(i * 0.1, 1, 0.01 * i, 0.0, 0.0)
-            log.event(2.9, "failure", "interrupted", module=1, level=4)
-            raise exc
+    with pytest.raises(type(exc)), RunLog(path, [1, "H0"], helpers=["H0"]) as log:
+        for i in range(30):
+            log.pose(i * 0.1, 1, 0.01 * i, 0.0, 0.0)
+        log.event(2.9, "failure", "interrupted", module=1, level=4)
+        raise exc
     run = read_run(path)
     assert run.poses[1].shape == (30, 4)
     assert run.events[0]["kind"] == "failure"

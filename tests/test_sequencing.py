@@ -3,10 +3,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from smores_cli.errors import InputError
-from smores_cli.generation import random_floor, random_topology
-from smores_cli.geometry import Face
-from smores_cli.model import Floor, Poses
+from smores_cli.core.errors import InputError
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import Floor, Poses
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.planning import plan
 
 from .conftest import load_task

@@ -11,7 +11,8 @@ import pytest
 from click.testing import CliRunner
 
 from smores_cli.cli import main
-from smores_cli.generation import random_floor, random_topology
+from smores_cli.experiments.floors import random_floor
+from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
 from smores_cli.io.output import dumps
 from smores_cli.io.runlog import read_run
@@ -96,7 +97,7 @@ def test_random_trees_with_helpers_assemble(tmp_path, seed, noise):
 def test_a_failing_dock_is_reported_with_a_non_zero_exit(tmp_path, monkeypatch):
     plan_doc = _plan(tmp_path, "mobile-manipulator")
     last = plan_doc["groups"][-1]["actions"][0]
-    from smores_cli.sim import world
+    from smores_cli.execution.sim import world
 
     original = world.PyBulletWorld.set_connector
 
@@ -151,7 +152,7 @@ def test_plot_draws_a_logged_run(tmp_path, kind):
 def test_ctrl_c_stops_the_run_cleanly_and_still_finalises_the_log(tmp_path):
     _plan(tmp_path, "rc-car")
     proc = subprocess.Popen([str(SMORES), "simulate", "plan.json", "--log", "run.mcap"], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV, preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default in the child
     deadline = time.monotonic() + 60
     while not list(tmp_path.glob(".run.mcap.*.tmp")) and time.monotonic() < deadline:
         time.sleep(0.05)  # the log is written to a temporary file until the run ends

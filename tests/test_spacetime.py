@@ -4,13 +4,18 @@ import itertools
 
 import numpy as np
 import pytest
-
-from smores_cli.motion import min_distance
-from smores_cli.geometry import point_path_distance
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smores_cli.spacetime import Grid, Reservations, clearance_radius, distance_field, search
+from smores_cli.core.geometry import point_path_distance
+from smores_cli.motion.primitives import min_distance
+from smores_cli.motion.spacetime import (
+    Grid,
+    Reservations,
+    clearance_radius,
+    distance_field,
+    search,
+)
 
 MOVES = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
 
@@ -55,7 +60,7 @@ def test_search_waits_for_a_held_node_and_respects_structure():
     res.hold(middle, 0, 6, ("other",))
     path = search(res, grid, "me", start, 0, 0, goal, lambda k: True, turn_steps=1)
     assert path[0] == (0, start, 0) and path[-1][1] == goal
-    for (k1, n1, _), (k2, n2, _) in zip(path[:-1], path[1:]):
+    for (k1, n1, _), (k2, n2, _) in itertools.pairwise(path):
         for k in range(k1, k2):
             for n in {n1, n2}:
                 assert res.free(n, k, "me")
@@ -147,7 +152,7 @@ def test_earliest_arrival_is_respected_without_exploring_every_wait():
     grid = Grid(0.1, (0, 0), (20, 20))
     res = Reservations(grid.size)
     start, goal = grid.node(0, 0), grid.node(5, 0)
-    accept = lambda k: k >= 60  # noqa: E731
+    accept = lambda k: k >= 60
     path = search(res, grid, "me", start, 0, 0, goal, accept, turn_steps=1, earliest=60, max_expansions=400)
     assert path is not None and path[-1][0] == 60 and path[-1][1] == goal
     # the same search without the hint waits everywhere on the 21 x 21 grid first

@@ -9,12 +9,12 @@ import time
 import numpy as np
 import pytest
 
-from smores_cli import protocol
-from smores_cli.emulator import Emulator
-from smores_cli.errors import ExecutionError, InputError
-from smores_cli.fleet import connection_key
-from smores_cli.geometry import Face
-from smores_cli.udp_fleet import UdpFleet
+from smores_cli.core.errors import ExecutionError, InputError
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import connection_key
+from smores_cli.execution.link import protocol
+from smores_cli.execution.link.emulator import Emulator
+from smores_cli.execution.link.udp_fleet import UdpFleet
 
 DT = 1 / 40
 FACING = {1: (0.0, 0.0, 0.0), 2: (0.082, 0.002, math.pi), "H0": (0.0, 0.5, 0.0)}
@@ -201,9 +201,9 @@ def test_start_times_out_naming_silent_modules():
     try:
         t0 = time.monotonic()
         with pytest.raises(ExecutionError, match="within 0.3 s: no state report from modules 1, b; "
-                                                 "no motion capture pose of modules 1, b"):
-            with UdpFleet(doc, start_timeout=0.3):
-                pass
+                                                 "no motion capture pose of modules 1, b"), \
+                UdpFleet(doc, start_timeout=0.3):
+            pass
         assert time.monotonic() - t0 < 1.0
     finally:
         sock.close()
@@ -211,16 +211,16 @@ def test_start_times_out_naming_silent_modules():
 
 def test_start_names_only_the_missing_module(emulator):
     emulator.silence(2)
-    with pytest.raises(ExecutionError, match=r"no state report from module 2$"):
-        with UdpFleet(emulator.fleet_doc, start_timeout=0.3):
-            pass
+    with pytest.raises(ExecutionError, match=r"no state report from module 2$"), \
+            UdpFleet(emulator.fleet_doc, start_timeout=0.3):
+        pass
 
 
 @pytest.mark.parametrize("emulator", [{"key": KEY}], indirect=True)
 def test_key(emulator):
-    with pytest.raises(ExecutionError, match="did not come up"):
-        with UdpFleet(emulator.fleet_doc, start_timeout=0.3):  # unsigned: refused
-            pass
+    with pytest.raises(ExecutionError, match="did not come up"), \
+            UdpFleet(emulator.fleet_doc, start_timeout=0.3):  # unsigned: refused
+        pass
     with UdpFleet(emulator.fleet_doc, key=KEY) as fleet:
         fleet.drive(1, -0.1, 0.0)
         steps(fleet, 0.3)

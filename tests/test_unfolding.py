@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from smores_cli.errors import InputError
-from smores_cli.geometry import Face, compose
-from smores_cli.model import Connection, Topology
-from smores_cli.root_search import find_root
-from smores_cli.unfolding import unfold
-from smores_cli.validation import check_structure
+from smores_cli.core.errors import InputError
+from smores_cli.core.geometry import Face, compose
+from smores_cli.core.model import Connection, Topology
+from smores_cli.core.root_search import find_root
+from smores_cli.core.unfolding import unfold
+from smores_cli.core.validation import check_structure
 
 from .conftest import load_task
 from .strategies import trees

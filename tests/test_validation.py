@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from smores_cli.errors import InputError
-from smores_cli.geometry import Face
-from smores_cli.model import Connection, Floor, Poses, Topology
-from smores_cli.validation import check_floor, check_structure, validate
+from smores_cli.core.errors import InputError
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import Connection, Floor, Poses, Topology
+from smores_cli.core.validation import check_floor, check_structure, validate
 
 from .conftest import load_task
 
@@ -107,7 +107,7 @@ def _poses(rows, helpers=()):
 def test_cubes_w_apart_at_other_headings_overlap():
     """Centres 9 cm apart pass check_floor (> w), but a cube turned by 45 degrees reaches 0.09 - 0.04 sqrt(2) =
     3.34 cm from the other's centre, 6.6 mm inside its face."""
-    from smores_cli.validation import overlapping
+    from smores_cli.core.validation import overlapping
 
     (a, b, depth), = overlapping(_poses([[0, 0, 0], [0.09, 0, math.pi / 4]]), 0.08)
     assert (a, b) == (0, 1) and depth == pytest.approx(0.04 + 0.04 * math.sqrt(2) - 0.09)

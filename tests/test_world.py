@@ -1,4 +1,4 @@
-"""The PyBullet world (smores_cli.sim.world): drive, EP-Face connectors, helpers, motion capture.
+"""The PyBullet world (smores_cli.execution.sim.world): drive, EP-Face connectors, helpers, motion capture.
 
 Behaviour through the public API only (Fleet, plus true_poses/lifted/energised/apply_force).
 """
@@ -12,9 +12,9 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from smores_cli.fleet import connection_key  # noqa: E402
-from smores_cli.geometry import Face  # noqa: E402
-from smores_cli.sim import PyBulletWorld  # noqa: E402
+from smores_cli.core.geometry import Face
+from smores_cli.core.model import connection_key
+from smores_cli.execution.sim import PyBulletWorld
 
 W = 0.08
 
@@ -298,7 +298,7 @@ def test_helper_pushes_a_lifted_module_home_then_lets_go():
 
 # -- motion capture, time, determinism ----------------------------------------------------------------------------
 def _grid(n=16, spacing=0.3):
-    side = int(math.ceil(math.sqrt(n)))
+    side = math.ceil(math.sqrt(n))
     return {i: ((i % side) * spacing, (i // side) * spacing, 0.1 * i) for i in range(n)}
 
 

@@ -15,18 +15,42 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import Face
-from ..model import (Action, Assignment, Choreography, Connection, Floor, Group, Kinematics, Plan, Poses,
-                     ScheduledAction, Topology, Unfolding)
-from ..unfolding import unfold
-from ..validation import check_structure
+from smores_cli.core import (
+    Action,
+    Assignment,
+    Choreography,
+    Connection,
+    Face,
+    Floor,
+    Group,
+    InputError,
+    Kinematics,
+    Plan,
+    Poses,
+    ScheduledAction,
+    Topology,
+    Unfolding,
+    check_structure,
+    unfold,
+)
 
 __all__ = [
-    "UNFOLDED", "ASSIGNED", "PLAN", "REPORT",
-    "root_document", "unfolded_document", "assigned_document", "plan_document", "validation_document",
-    "check_document", "report_document", "reconfiguration_document",
-    "read_unfolding", "read_assignment", "read_plan", "read_initial_connections",
+    "ASSIGNED",
+    "PLAN",
+    "REPORT",
+    "UNFOLDED",
+    "assigned_document",
+    "check_document",
+    "plan_document",
+    "read_assignment",
+    "read_initial_connections",
+    "read_plan",
+    "read_unfolding",
+    "reconfiguration_document",
+    "report_document",
+    "root_document",
+    "unfolded_document",
+    "validation_document",
 ]
 
 UNFOLDED, ASSIGNED, PLAN = "smores.unfolded/1", "smores.assigned/1", "smores.plan/1"

@@ -8,13 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..geometry import parse_face
-from ..model import Connection, Floor, Poses, Topology
+from smores_cli.core import Connection, Floor, InputError, Poses, Topology, parse_face
+
 from .schemas import check
 from .yaml_source import Source, parse_yaml
 
-__all__ = ["DEFAULT_MODULE_WIDTH", "read_text", "load_topology", "load_poses", "load_json", "load_fleet"]
+__all__ = ["DEFAULT_MODULE_WIDTH", "load_fleet", "load_json", "load_poses", "load_topology", "read_text"]
 
 DEFAULT_MODULE_WIDTH = 0.08
 """w, metres: an SMORES-EP module is an 80 mm cube (Sec. 3)."""

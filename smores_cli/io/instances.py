@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import yaml
 
-from ..model import Floor, Poses, Topology
+from smores_cli.core import Floor, Poses, Topology
 
-__all__ = ["topology_yaml", "poses_yaml"]
+__all__ = ["poses_yaml", "topology_yaml"]
 
 
 def _pair(key, value) -> str:

@@ -24,6 +24,7 @@ With more than :data:`LABEL_LIMIT` modules, per-module labels are left out.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import tempfile
@@ -35,17 +36,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
-from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from ..errors import InputError
-from ..model import id_key
+from smores_cli.core import InputError, id_key
+
 from .runlog import Run
 
-__all__ = ["KINDS", "RESULT_KINDS", "LABEL_LIMIT", "plot_run", "plot_results"]
+__all__ = ["FAIL_COLOR", "FONT_SIZE", "KINDS", "LABEL_LIMIT", "RESULT_KINDS", "counted", "plot_run", "save_png"]
 
 KINDS = ("paths", "alignment", "timeline")
 RESULT_KINDS = ("scaling", "makespan")
-"""Figures of a ``results.csv`` of ``smores batch`` (:func:`plot_results`)."""
+"""Figures of a ``results.csv`` of ``smores batch`` (:func:`smores_cli.io.result_plots.plot_results`)."""
 LABEL_LIMIT = 30
 """Most modules a figure labels one by one."""
 
@@ -53,9 +53,9 @@ _DPI = 150
 _HELPER_COLOR = "#555555"
 _TRAVEL_COLOR = "#9ecae1"
 _DOCK_COLOR = "#2b7bba"
-_FAIL_COLOR = "#d62728"
+FAIL_COLOR = "#d62728"
 _OPEN_COLOR = "#bdbdbd"
-_FONT = 9
+FONT_SIZE = 9
 
 
 # --------------------------------------------------------------------------- shared
@@ -69,7 +69,7 @@ def _colors(n: int) -> list:
     return [matplotlib.colormaps["hsv"](i / n) for i in range(n)]
 
 
-def _count(n: int, noun: str) -> str:
+def counted(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
@@ -96,7 +96,7 @@ def _episodes(t: np.ndarray) -> list:
         return [slice(0, len(t))]
     dt = np.diff(t)
     cuts = [0, *(np.nonzero(dt > 10 * max(float(np.median(dt)), 1e-9))[0] + 1), len(t)]
-    return [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]
+    return [slice(a, b) for a, b in itertools.pairwise(cuts)]
 
 
 # --------------------------------------------------------------------------- paths
@@ -119,7 +119,7 @@ def _draw_path(ax, module, a: np.ndarray, color, helper: bool, w: float, label: 
     ax.plot([x, x + 0.5 * w * math.cos(theta)], [y, y + 0.5 * w * math.sin(theta)], color="black", lw=0.8,
             zorder=4)
     if label:
-        ax.annotate(str(module), (x, y), xytext=(6, 6), textcoords="offset points", fontsize=_FONT,
+        ax.annotate(str(module), (x, y), xytext=(6, 6), textcoords="offset points", fontsize=FONT_SIZE,
                     color="black", zorder=5)
 
 
@@ -140,14 +140,14 @@ def _paths(run: Run) -> Figure:
                Line2D([], [], ls="", marker="s", mfc="0.6", mec="black", ms=8, label="end (footprint)")]
     if any(m in run.helpers for m in ids):
         handles.insert(1, Line2D([], [], color=_HELPER_COLOR, ls="--", lw=1.3, label="helper path"))
-    ax.legend(handles=handles, loc="best", fontsize=_FONT, framealpha=0.85)
+    ax.legend(handles=handles, loc="best", fontsize=FONT_SIZE, framealpha=0.85)
     ax.set_aspect("equal", adjustable="datalim")
     ax.margins(0.06)
     ax.grid(True, lw=0.4, alpha=0.5)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     helpers = len(ids) - len(modules)
-    counts = _count(len(modules), "module") + (f", {_count(helpers, 'helper')}" if helpers else "")
+    counts = counted(len(modules), "module") + (f", {counted(helpers, 'helper')}" if helpers else "")
     ax.set_title(_title(f"Module paths ({counts})", run))
     return fig
 
@@ -185,9 +185,9 @@ def _alignment(run: Run) -> Figure:
     ax_offset.set_title(f"controlled offset {which} in the goal frame")
     ax_theta.set_title("heading error \u03b8\u2032")
     if label:
-        fig.legend(loc="outside right upper", title="module", fontsize=_FONT, title_fontsize=_FONT,
+        fig.legend(loc="outside right upper", title="module", fontsize=FONT_SIZE, title_fontsize=FONT_SIZE,
                    ncols=1 if len(ids) <= 15 else 2)
-    fig.suptitle(_title(f"Pose adjustment before docking ({_count(len(ids), 'module')})", run))
+    fig.suptitle(_title(f"Pose adjustment before docking ({counted(len(ids), 'module')})", run))
     return fig
 
 
@@ -271,7 +271,7 @@ def _segments(run: Run, action: dict, run_end: float) -> list:
         return [(start, aligned, _TRAVEL_COLOR), (aligned, docked, _DOCK_COLOR)] if aligned is not None \
             else [(start, docked, _DOCK_COLOR)]
     end = _failure_time(run, action, run_end)
-    bad = _FAIL_COLOR if action["outcome"] == "failed" else _OPEN_COLOR
+    bad = FAIL_COLOR if action["outcome"] == "failed" else _OPEN_COLOR
     if aligned is None:
         return [(start, end, bad)]
     return [(start, aligned, _TRAVEL_COLOR), (aligned, max(end, aligned), bad)]
@@ -308,10 +308,10 @@ def _timeline(run: Run) -> Figure:
             if notes and label:
                 end = bars[-1][0] + bars[-1][1]
                 ax.annotate(", ".join(notes), (end, row), xytext=(4, 0), textcoords="offset points", va="center",
-                            fontsize=_FONT - 1, color=_FAIL_COLOR if a["outcome"] == "failed" else "0.25")
+                            fontsize=FONT_SIZE - 1, color=FAIL_COLOR if a["outcome"] == "failed" else "0.25")
     ax.set_ylim(len(rows) - 0.5, -0.5)
     if label:
-        ax.set_yticks(range(len(rows)), [_row_label(m, acts) for m, acts in rows.items()], fontsize=_FONT)
+        ax.set_yticks(range(len(rows)), [_row_label(m, acts) for m, acts in rows.items()], fontsize=FONT_SIZE)
     else:
         ax.set_yticks([])
     ax.set_ylabel("module" if label else f"{len(rows)} modules")
@@ -321,12 +321,12 @@ def _timeline(run: Run) -> Figure:
     ax.margins(x=0.08 if label else 0.02)
     handles = [Patch(color=_TRAVEL_COLOR, label="travel (start \u2192 aligned)"),
                Patch(color=_DOCK_COLOR, label="approach and dock (aligned \u2192 docked)"),
-               Patch(color=_FAIL_COLOR, label="failed")][: 3 if any(a["outcome"] == "failed" for a in actions) else 2]
+               Patch(color=FAIL_COLOR, label="failed")][: 3 if any(a["outcome"] == "failed" for a in actions) else 2]
     if any(a["outcome"] == "running" for a in actions):
         handles.append(Patch(color=_OPEN_COLOR, label="unfinished"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=_FONT, frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=FONT_SIZE, frameon=False)
     failed = sum(a["outcome"] == "failed" for a in actions)
-    ax.set_title(_title(f"Assembly timeline ({_count(len(actions), 'action')}, {failed} failed)", run))
+    ax.set_title(_title(f"Assembly timeline ({counted(len(actions), 'action')}, {failed} failed)", run))
     return fig
 
 
@@ -335,7 +335,7 @@ def _timeline(run: Run) -> Figure:
 _DRAW = {"paths": _paths, "alignment": _alignment, "timeline": _timeline}
 
 
-def _save(fig: Figure, out_path) -> None:
+def save_png(fig: Figure, out_path) -> None:
     """Write ``fig`` to ``out_path`` atomically; the format comes from the suffix (default PNG)."""
     path = Path(out_path)
     canvas = FigureCanvasAgg(fig)
@@ -378,147 +378,6 @@ def plot_run(run: Run, kind: str, out_path) -> None:
     draw = _DRAW.get(kind)
     if draw is None:
         raise InputError(f"unknown plot kind {kind!r}", field="--kind", expected=", ".join(KINDS))
-    with matplotlib.rc_context({"font.size": _FONT + 1, "axes.titlesize": _FONT + 2}):
+    with matplotlib.rc_context({"font.size": FONT_SIZE + 1, "axes.titlesize": FONT_SIZE + 2}):
         fig = draw(run)
-        _save(fig, out_path)
-
-
-# --------------------------------------------------------------------------- results.csv (smores batch)
-
-_MODE_ORDER = ("paper", "pipelined", "unrouted")
-_MODE_COLORS = {"paper": "#d95f02", "pipelined": "#1b9e77", "unrouted": "#7570b3"}
-
-
-def _modes(rows) -> list:
-    seen = list(dict.fromkeys(r["mode"] for r in rows))
-    return sorted(seen, key=lambda m: (_MODE_ORDER.index(m) if m in _MODE_ORDER else len(_MODE_ORDER), seen.index(m)))
-
-
-def _mode_color(mode: str, k: int):
-    return _MODE_COLORS.get(mode, matplotlib.colormaps["tab10"](k % 10))
-
-
-def _failed_note(rows) -> str:
-    failed = sum(not r["success"] for r in rows)
-    return f", {failed} failed not shown" if failed else ""
-
-
-def _scaling(rows, title) -> Figure:
-    good = [r for r in rows if r["success"] and r.get("n") and (r.get("planning_time") or 0) > 0]
-    if not good:
-        raise InputError("nothing to plot: no successful run with a planning time",
-                         expected="results.csv of smores batch with successful runs")
-    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
-    ax = fig.add_subplot()
-    for k, mode in enumerate(_modes(good)):
-        pts = [(float(r["n"]), float(r["planning_time"])) for r in good if r["mode"] == mode]
-        n, t = np.array(pts).T
-        color = _mode_color(mode, k)
-        sizes = sorted(set(n))
-        medians = [float(np.median(t[n == s])) for s in sizes]
-        label = mode
-        top = [s for s in sizes if s >= sizes[-1] / 10] if len(sizes) >= 2 else []
-        fit = top if len(top) >= 2 else sizes
-        if len(fit) >= 2:  # the largest decade of sizes: the growth rate, not start-up costs
-            use = n >= fit[0]
-            slope, _ = np.polyfit(np.log10(n[use]), np.log10(t[use]), 1)
-            label = f"{mode}: slope {slope:.2f} for {fit[0]:g}\u2013{fit[-1]:g} modules"
-        ax.plot(n, t, "o", color=color, alpha=0.35, ms=4, zorder=2)
-        ax.plot(sizes, medians, "-o", color=color, lw=1.4, ms=5, label=label, zorder=3)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        axis.set_minor_formatter(NullFormatter())
-    ax.grid(True, which="both", lw=0.4, alpha=0.5)
-    ax.set_xlabel("modules")
-    ax.set_ylabel("planning time (s)")
-    ax.legend(loc="upper left", fontsize=_FONT, title="median per size; log-log least-squares slope",
-              title_fontsize=_FONT)
-    ax.set_title((title or "Planning time") + f" ({_count(len(good), 'run')}{_failed_note(rows)})")
-    return fig
-
-
-def _makespan(rows, title) -> Figure:
-    if not rows:
-        raise InputError("nothing to plot: results.csv has no rows", expected="results.csv of smores batch")
-    instances = list(dict.fromkeys(r["instance"] for r in rows))
-    modes = _modes(rows)
-    simulated = any(r.get("run") == "simulate" for r in rows)
-    width = 0.8 / len(modes)
-    fig = Figure(figsize=(min(16.0, max(6.0, 0.8 * len(instances) * len(modes) + 2)), 5.2), layout="constrained")
-    ax = fig.add_subplot()
-    top = max([r["makespan"] for r in rows if r["success"] and r.get("makespan") is not None] or [1.0])
-    labelled = set()
-    for k, mode in enumerate(modes):
-        color = _mode_color(mode, k)
-        for i, inst in enumerate(instances):
-            rs = [r for r in rows if r["instance"] == inst and r["mode"] == mode]
-            if not rs:
-                continue
-            x = i + (k - (len(modes) - 1) / 2) * width
-            ok = [r["makespan"] for r in rs if r["success"] and r.get("makespan") is not None]
-            if ok:
-                ax.bar(x, float(np.median(ok)), width * 0.9, color=color, alpha=0.75, zorder=2,
-                       label=None if mode in labelled else mode)
-                labelled.add(mode)
-                ax.plot([x] * len(ok), ok, "o", ms=3.5, mfc="white", mec="black", mew=0.7, zorder=4)
-            planned = [r["planned_makespan"] for r in rs if r["success"] and r.get("planned_makespan") is not None]
-            if simulated and planned:
-                ax.plot([x - width * 0.4, x + width * 0.4], [float(np.median(planned))] * 2, color="black",
-                        lw=1.6, zorder=5)
-            failed = len(rs) - len(ok)
-            if failed:
-                ax.annotate(f"{failed} failed", (x, float(np.median(ok)) if ok else 0.0), xytext=(0, 3),
-                            textcoords="offset points", ha="center", va="bottom", fontsize=_FONT - 1,
-                            color=_FAIL_COLOR, zorder=6)
-    labels = [inst if len(inst) <= 30 else inst[:29] + "\u2026" for inst in instances]
-    ax.set_xticks(range(len(instances)), labels, rotation=20 if len(instances) > 3 else 0,
-                  ha="right" if len(instances) > 3 else "center", fontsize=_FONT)
-    ax.set_ylim(0, top * 1.12)
-    ax.set_ylabel("simulated makespan (s)" if simulated else "planned makespan (s)")
-    ax.grid(True, axis="y", lw=0.4, alpha=0.5)
-    ax.set_axisbelow(True)
-    handles, _ = ax.get_legend_handles_labels()
-    handles.append(Line2D([], [], ls="", marker="o", mfc="white", mec="black", label="one run"))
-    if simulated:
-        handles.append(Line2D([], [], color="black", lw=1.6, label="planned (median)"))
-    ax.legend(handles=handles, loc="upper left", fontsize=_FONT, title="schedule (bar: median)",
-              title_fontsize=_FONT)
-    ax.set_title((title or "Makespan per instance") + f" ({_count(len(rows), 'run')})")
-    return fig
-
-
-def plot_results(rows, kind: str, out_path, title: str | None = None) -> None:
-    """Draw a figure of a batch's ``results.csv`` rows and write it to ``out_path``.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Typed rows (:func:`smores_cli.experiments.parse_results_csv`).
-    kind : {"scaling", "makespan"}
-        ``scaling``: planning time (s) against modules, log-log, one series
-        per mode with the least-squares slope of log time on log modules over
-        its successful runs of the largest decade of sizes (n >= the largest
-        / 10, or all sizes when that decade holds only one), where start-up
-        costs no longer hide the growth rate (dots: runs; line: median per size).
-        ``makespan``: the median makespan (s) per instance, one bar per
-        schedule mode, every run as a dot, failures counted; for simulations
-        the planned makespan as a black line.
-    out_path : str or Path
-        Image file; its suffix picks the format (``.png``, ``.pdf``, ``.svg``).
-    title : str, optional
-        The figure's title (default: what it shows).
-
-    Raises
-    ------
-    InputError
-        For an unknown kind or image format, or nothing to plot.
-    """
-    draw = {"scaling": _scaling, "makespan": _makespan}.get(kind)
-    if draw is None:
-        raise InputError(f"unknown plot kind {kind!r} for results.csv", field="--kind",
-                         expected=", ".join(RESULT_KINDS))
-    with matplotlib.rc_context({"font.size": _FONT + 1, "axes.titlesize": _FONT + 2}):
-        fig = draw(list(rows), title)
-        _save(fig, out_path)
+        save_png(fig, out_path)

@@ -6,26 +6,27 @@ The schemas live in the repository's top-level ``schemas/`` folder.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import jsonschema
 
-from ..errors import InputError
+from smores_cli.core import InputError
+
 from .yaml_source import Source, field_path
 
-__all__ = ["SCHEMA_DIR", "schema", "check"]
+__all__ = ["SCHEMA_DIR", "check", "schema"]
 
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "schemas"
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema(name: str) -> dict:
     """The schema ``schemas/<name>.schema.json``."""
     return json.loads((SCHEMA_DIR / f"{name}.schema.json").read_text())
 
 
-@lru_cache(maxsize=None)
+@cache
 def _validator(name: str):
     cls = jsonschema.validators.validator_for(schema(name))
     return cls(schema(name), format_checker=cls.FORMAT_CHECKER)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from ..errors import InputError
+from smores_cli.core import InputError
 
 __all__ = ["Source", "field_path", "parse_yaml"]
 

@@ -1,0 +1,162 @@
+"""What every ``smores`` command shares: the error line, atomic output, warnings, common options.
+
+A :class:`~smores_cli.core.SmoresError` raised by a command becomes one line
+on stderr, ``smores: error: FILE:LINE: FIELD: ... (expected ...)``, and exit
+code 1; :func:`call_core` gives a core error the file and YAML line of the
+input it blames.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from pathlib import Path
+
+import click
+
+from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError, overlapping
+from smores_cli.io import dumps, write_text
+
+__all__ = [
+    "Progress",
+    "SmoresGroup",
+    "call_core",
+    "emit",
+    "emit_text",
+    "input_path",
+    "output_option",
+    "routing_options",
+    "spanning_option",
+    "warn_dropped",
+    "warn_overlaps",
+]
+
+
+class SmoresGroup(click.Group):
+    """The ``smores`` group: a :class:`SmoresError` is one line on stderr and exit 1, never a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except SmoresError as err:
+            click.echo("smores: error: " + " ".join(err.one_line().splitlines()), err=True)
+            ctx.exit(1)
+
+
+def call_core(fn, *args, sources: dict, **kwargs):
+    """Call a core function; give its errors the file and line of the input they blame."""
+    try:
+        return fn(*args, **kwargs)
+    except SmoresError as err:
+        src = sources.get(err.subject) or (next(iter(sources.values())) if len(sources) == 1 else None)
+        raise (src.locate(err) if src is not None and err.file is None else err) from None
+
+
+def emit(doc: dict, output):
+    """Write a JSON document to stdout or atomically to ``output``."""
+    emit_text(dumps(doc), output)
+
+
+def emit_text(text: str, output):
+    """Write ``text`` to stdout or atomically to ``output``; an unwritable path is an InputError."""
+    try:
+        write_text(text, output)
+    except OSError as exc:
+        if output in (None, "-"):
+            raise
+        detail, culprit = exc.strerror or str(exc), exc.filename
+        if culprit is not None and not Path(culprit).name.startswith(f".{Path(output).name}."):  # not our temp file
+            detail += f": {culprit}"
+        raise InputError(f"cannot write: {detail}", file=output, expected="a writable file path") from None
+
+
+def warn_overlaps(floor, width, src):
+    """One warning line per pair of cubes that intersect at their start poses (a likely typo in POSES)."""
+    helpers = set(floor.helpers.ids)
+    for a, b, depth in overlapping(floor, width):
+        field = f"{'helpers' if b in helpers else 'modules'}.{b}"
+        line = src.line_of(field)
+        where = f"{src.file}:{line}" if line else src.file
+        click.echo(f"smores: warning: {where}: {field}: {a!r} and {b!r} overlap by {depth * 1000:.1f} mm at their "
+                   f"start poses (cubes of side {width} m at these headings need their centres farther apart)",
+                   err=True)
+
+
+def warn_dropped(topology):
+    """One warning line per loop-closing connection that ``--spanning-tree`` dropped."""
+    for c in topology.dropped:
+        click.echo(f"smores: warning: dropped loop-closing connection {c.a!r}.{c.face_a.value} - "
+                   f"{c.b!r}.{c.face_b.value} (--spanning-tree)", err=True)
+
+
+output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+                             help="Write the JSON here (atomically) instead of stdout.")
+spanning_option = click.option("--spanning-tree", is_flag=True,
+                               help="Drop connections that close loops (reported) instead of rejecting the topology.")
+input_path = click.Path(dir_okay=False, allow_dash=True)
+_KIN = Kinematics()
+_SCHEDULE = click.option(
+    "--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
+    help="paper: Algorithm 2's groups one after another; pipelined: travel early, dock as soon as the parent is "
+         "in place.")
+
+
+def _routes_flag(default: bool):
+    return click.option("--routes/--no-routes", default=default, show_default=True,
+                        help="Also plan collision-free routes and the timed docking schedule (--no-routes: "
+                             "Algorithm 2's groups only).")
+
+
+_LIMITS = [
+    click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.speed, show_default=True,
+                 help="Maximum linear speed, m/s."),
+    click.option("--turn-rate", type=click.FloatRange(min=0, min_open=True), default=_KIN.turn_rate,
+                 show_default=True, help="Maximum turn rate, rad/s."),
+    click.option("--approach-speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.approach_speed,
+                 show_default=True, help="Speed of the final straight approach, m/s."),
+    click.option("--dock-time", type=click.FloatRange(min=0), default=_KIN.dock_time, show_default=True,
+                 help="Seconds from contact until docked."),
+    click.option("--cell", type=click.FloatRange(min=0, min_open=True), default=_KIN.cell, show_default=True,
+                 help="Routing grid cell, m (Sec. 6: 0.10)."),
+]
+
+
+class Progress:
+    """``progress(done, total)`` for the router: a bar on stderr while routing, when stderr is a terminal."""
+
+    def __init__(self, label: str):
+        self.label, self.bar = label, None
+
+    def __call__(self, done: int, total: int):
+        if self.bar is None:
+            if not sys.stderr.isatty():
+                return
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.bar.pos)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+def routing_options(fn=None, *, flag=True, default=True):
+    """Add --schedule, the kinematic limits (Sec. 5.3.1) and, with ``flag``, --routes/--no-routes (on by
+    ``default``); the command receives them as one ``routing`` dict, with a ``progress`` bar for the router."""
+    if fn is None:
+        return functools.partial(routing_options, flag=flag, default=default)
+
+    @functools.wraps(fn)
+    def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, routes=True, **kwargs):
+        kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
+                         cell=cell)
+        with Progress("routing") as progress:
+            return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin,
+                                      "progress": progress}, **kwargs)
+
+    for opt in reversed([_SCHEDULE] + ([_routes_flag(default)] if flag else []) + _LIMITS):
+        wrapper = opt(wrapper)
+    return wrapper

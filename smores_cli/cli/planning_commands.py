@@ -1,0 +1,202 @@
+"""The planning commands: ``validate``, ``root``, ``unfold``, ``assign``, ``sequence``, ``route``, ``plan``,
+``check``, ``summary`` and ``reconfigure`` (Sec. 4-5 and 6.4).
+
+Each step of the pipeline reads the previous step's document (or the YAML
+inputs) and writes its own, so the steps pipe into one another; ``plan`` runs
+them all.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from smores_cli.core import InputError
+from smores_cli.core import validate as validate_core
+from smores_cli.io import documents as docs
+from smores_cli.io import load_json, load_poses, load_topology, summary_text
+from smores_cli.planning import assign_checked, route_plan, sequence_plan
+from smores_cli.planning import plan as plan_core
+
+from .common import (
+    call_core,
+    emit,
+    input_path,
+    output_option,
+    routing_options,
+    spanning_option,
+    warn_dropped,
+    warn_overlaps,
+)
+
+__all__ = ["assign", "check", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold", "validate"]
+
+
+@click.command()
+@click.argument("topology", type=input_path)
+@click.option("--poses", type=input_path, default=None, help="Also check a poses file against the topology.")
+@spanning_option
+@output_option
+def validate(topology, poses, spanning_tree, output):
+    """Check a topology (tree, faces, Definition 1) and optionally a poses file."""
+    top, src = load_topology(topology)
+    if poses is None:
+        unfolding = call_core(validate_core, top, spanning_tree, sources={"topology": src})
+        floor = None
+    else:
+        floor, psrc = load_poses(poses)
+        unfolding = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc}).assignment.unfolding
+        warn_overlaps(floor, unfolding.topology.module_width, psrc)
+    warn_dropped(unfolding.topology)
+    emit(docs.validation_document(unfolding, floor), output)
+
+
+@click.command()
+@click.argument("topology", type=input_path)
+@spanning_option
+@output_option
+def root(topology, spanning_tree, output):
+    """Find the root module tau (Algorithm 1) and print CN^v(c) for every module and face."""
+    emit(docs.root_document(_validated(topology, spanning_tree)), output)
+
+
+def _validated(topology, spanning_tree):
+    top, src = load_topology(topology)
+    unfolding = call_core(validate_core, top, spanning_tree, sources={"topology": src})
+    warn_dropped(unfolding.topology)
+    return unfolding
+
+
+@click.command()
+@click.argument("topology", type=input_path)
+@spanning_option
+@output_option
+def unfold(topology, spanning_tree, output):
+    """Unfold the topology onto the plane from its root (Eq. 2): smores.unfolded/1."""
+    emit(docs.unfolded_document(_validated(topology, spanning_tree)), output)
+
+
+@click.command()
+@click.argument("unfolded", type=input_path)
+@click.option("--poses", type=input_path, required=True, help="Initial poses of the free modules (YAML).")
+@output_option
+def assign(unfolded, poses, output):
+    """Assign each physical module a target (Eq. 3, Kuhn-Munkres): smores.assigned/1."""
+    doc, dsrc = load_json(unfolded, "unfolded", formats=(docs.UNFOLDED,))
+    floor, psrc = load_poses(poses)
+    unfolding = call_core(docs.read_unfolding, doc, sources={"topology": dsrc})
+    assignment = call_core(assign_checked, unfolding, floor, sources={"topology": dsrc, "poses": psrc})
+    emit(docs.assigned_document(assignment), output)
+
+
+@click.command()
+@click.argument("assigned", type=input_path)
+@routing_options(default=False)
+@output_option
+def sequence(assigned, routing, output):
+    """Sequence docking actions in parallel groups (Algorithm 2), optionally route them: smores.plan/1."""
+    doc, src = load_json(assigned, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
+    assignment = call_core(docs.read_assignment, doc, sources={"topology": src})
+    result = call_core(sequence_plan, assignment, sources={"topology": src, "poses": src})
+    if routing["routes"]:
+        result = call_core(route_plan, result, routing["schedule"], routing["kinematics"], routing["progress"],
+                       sources={"topology": src})
+    emit(docs.plan_document(result), output)
+
+
+@click.command()
+@click.argument("document", metavar="ASSIGNED_OR_PLAN", type=input_path)
+@routing_options(flag=False)
+@output_option
+def route(document, routing, output):
+    """Add collision-free routes and the docking schedule to an assigned or sequenced document."""
+    doc, src = load_json(document, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
+    if doc["format"] == docs.PLAN:
+        sequenced = call_core(docs.read_plan, doc, sources={"topology": src})
+    else:
+        sequenced = call_core(sequence_plan, call_core(docs.read_assignment, doc, sources={"topology": src}),
+                          sources={"topology": src, "poses": src})
+    sequenced = call_core(route_plan, sequenced, routing["schedule"], routing["kinematics"], routing["progress"],
+                      sources={"topology": src})
+    emit(docs.plan_document(sequenced), output)
+
+
+@click.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
+@output_option
+def check(plan_file, output):
+    """Verify a routed plan: collisions, ordering, start and end poses, speed limits.
+
+    Prints a smores.check/1 report; exits 1 and names the first violation on stderr if there is one.
+    """
+    doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    from smores_cli.verify import check_plan
+
+    plan = call_core(docs.read_plan, doc, sources={"topology": src})
+    violations = check_plan(plan)
+    emit(docs.check_document(violations), output)
+    if violations:
+        v = violations[0]
+        more = f" ({len(violations) - 1} more)" if len(violations) > 1 else ""
+        click.echo(f"smores: error: {src.file}: {v.kind}: {v.message}{more}", err=True)
+        sys.exit(1)
+
+
+@click.command()
+@click.argument("topology", type=input_path)
+@click.argument("poses", type=input_path)
+@spanning_option
+@routing_options
+@output_option
+def plan(topology, poses, spanning_tree, routing, output):
+    """Plan a self-assembly: validate, root, unfold, assign, sequence, route -> smores.plan/1."""
+    top, tsrc = load_topology(topology)
+    floor, psrc = load_poses(poses)
+    result = call_core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc}, **routing)
+    warn_overlaps(floor, top.module_width, psrc)
+    warn_dropped(result.assignment.unfolding.topology)
+    emit(docs.plan_document(result), output)
+
+
+@click.command()
+@click.argument("initial", type=input_path)
+@click.argument("goal", type=input_path)
+@click.option("--poses", type=input_path, default=None,
+              help="Where the initial structure stands (one module's pose under modules:) and the helpers; "
+                   "with it the plan is routed and scheduled.")
+@routing_options
+@output_option
+def reconfigure(initial, goal, poses, routing, output):
+    """Plan a parallel reconfiguration INITIAL -> GOAL (Sec. 6.4) -> smores.plan/1 with its undocks.
+
+    INITIAL's module ids are the physical ids; GOAL has as many modules.  The mapping keeps as many
+    connections as it can; the rest are undocked first, then the goal is assembled in parallel
+    (Algorithm 2) skipping the kept connections.
+    """
+    from smores_cli.reconfiguration import reconfigure as reconfigure_core
+
+    g_i, isrc = load_topology(initial)
+    g_g, gsrc = load_topology(goal)
+    for t, src in ((g_i, isrc), (g_g, gsrc)):  # each file's own errors name it
+        call_core(validate_core, t, sources={"topology": src})
+    anchor, helpers, psrc = None, None, None
+    if poses is not None:
+        floor, psrc = load_poses(poses)
+        if len(floor.modules) != 1 or floor.modules.ids[0] not in g_i.modules:
+            raise InputError(f"expected the pose of one module of {isrc.file} under modules:, found "
+                             f"{len(floor.modules)}", file=psrc.file, field="modules",
+                             line=psrc.line_of("modules"), expected="one module of the initial topology")
+        anchor, helpers = (floor.modules.ids[0], floor.modules.array[0]), floor.helpers
+    sources = {"topology": isrc} | ({"poses": psrc} if psrc else {})
+    routing = routing if poses is not None else {**routing, "routes": False}
+    result = call_core(reconfigure_core, g_i, g_g, anchor, helpers, sources=sources, **routing)
+    emit(docs.reconfiguration_document(result), output)
+
+
+@click.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
+def summary(plan_file):
+    """Print a short human summary of a plan (text, not JSON)."""
+    doc, _src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    click.echo(summary_text(doc))

@@ -1,0 +1,37 @@
+"""The pure core: the model and algorithms of Sec. 4-5 and 6.4, no I/O, no routing.
+
+``errors``
+    The one exception tree (:class:`SmoresError` -> input / planning / execution).
+``geometry``, ``model``
+    Faces and frames (Eq. 2's transforms); frozen dataclasses of topologies,
+    poses, unfoldings, assignments, actions, groups and plans.
+``validation``
+    Definition 1, the faces and the floor.
+``root_search``, ``unfolding``
+    Algorithm 1 (the root tau, Eq. 1) and the unfolding onto the plane (Eq. 2).
+``assignment``, ``sequencing``
+    The root module m_tau (Eq. 3) and Kuhn-Munkres; Algorithm 2's groups and
+    the helping modules of LEFT/RIGHT docks.
+``mapping``
+    The reconfiguration mapping f: V_i -> V_g that keeps the most connections (Sec. 6.4).
+"""
+
+from smores_cli._exports import lazy_exports
+
+_NAMES = {
+    **dict.fromkeys(["SmoresError", "InputError", "PlanningError", "ExecutionError"], "errors"),
+    **dict.fromkeys(["Face", "FACE_QUARTER", "QUARTER_DIR", "parse_face", "face_names", "child_offset", "wrap_angle",
+                     "compose", "relative", "nearest_heading", "point_path_distance", "segment_gaps", "fit_rigid",
+                     "frame_onto"], "geometry"),
+    **dict.fromkeys(["ModuleId", "id_key", "sorted_ids", "connection_key", "Connection", "Topology", "Poses", "Floor",
+                     "RootedTree", "Unfolding", "Assignment", "Action", "Group", "Kinematics", "ScheduledAction",
+                     "Choreography", "Plan", "SCHEDULES"], "model"),
+    **dict.fromkeys(["validate", "check_structure", "check_floor", "overlapping"], "validation"),
+    **dict.fromkeys(["find_root", "connector_counts", "rooted_tree"], "root_search"),
+    **dict.fromkeys(["unfold"], "unfolding"),
+    **dict.fromkeys(["assign", "root_module"], "assignment"),
+    **dict.fromkeys(["sequence"], "sequencing"),
+    **dict.fromkeys(["Mapping", "best_mapping"], "mapping"),
+}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = lazy_exports(__name__, _NAMES)

@@ -1,0 +1,219 @@
+"""Validate a target topology against the self-assembly model (Sec. 4.1-4.2, Definition 1).
+
+Checks, in order:
+
+1. at least one module, positive module width, unique ids;
+2. every connection joins two known, distinct modules;
+3. each face of a module is used at most once;
+4. no BOTTOM-BOTTOM connection with Orientation 1 (Fig. 3b, excluded in Sec. 4.2);
+5. the graph is a tree: connected (Definition 1, condition 1) and without
+   loops (|E| = |V| - 1).  With ``spanning_tree=True`` loop-closing
+   connections are dropped (Sec. 4.1: "converted into an acyclic configuration
+   by running a spanning tree algorithm") and reported;
+6. it unfolds onto the plane with every centre at a unique location
+   (conditions 2-3; done by :func:`smores_cli.core.unfolding.unfold`).
+
+Errors carry the YAML field path (``connections[2].face_b``) so the I/O edge
+can point at the line.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import InputError
+from .geometry import Face
+from .model import Floor, Topology, Unfolding
+from .unfolding import unfold
+
+__all__ = ["check_floor", "check_structure", "overlapping", "validate"]
+
+
+def _topology_error(message, **kw):
+    return InputError(message, subject="topology", **kw)
+
+
+def _poses_error(message, **kw):
+    return InputError(message, subject="poses", **kw)
+
+
+class _DisjointSet:
+    def __init__(self, items):
+        self.parent = {x: x for x in items}
+
+    def find(self, x):
+        root = x
+        while self.parent[root] != root:
+            root = self.parent[root]
+        while self.parent[x] != root:
+            self.parent[x], x = root, self.parent[x]
+        return root
+
+    def union(self, a, b) -> bool:
+        ra, rb = self.find(a), self.find(b)
+        if ra == rb:
+            return False
+        self.parent[ra] = rb
+        return True
+
+
+def check_structure(topology: Topology, spanning_tree: bool = False) -> Topology:
+    """Checks 1-5 above.
+
+    Parameters
+    ----------
+    topology : Topology
+    spanning_tree : bool
+        Drop loop-closing connections (later ones in file order) instead of failing.
+
+    Returns
+    -------
+    Topology
+        ``topology`` itself, or a copy whose ``dropped`` lists the removed connections.
+
+    Raises
+    ------
+    InputError
+        Naming the offending field and modules.
+    """
+    if not topology.modules:
+        raise _topology_error("the topology has no modules", field="modules", expected="at least one module")
+    w = topology.module_width
+    if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+        raise _topology_error(f"module width {w!r} is not a positive finite number", field="module_width",
+                         expected="a positive number of metres, e.g. 0.08")
+    seen = {}
+    for i, m in enumerate(topology.modules):
+        key = str(m)
+        if key in seen:
+            raise _topology_error(f"module id {m!r} is listed twice (also modules[{seen[key]}])",
+                             field=f"modules[{i}]", expected="unique module ids")
+        seen[key] = i
+    known = set(topology.modules)
+    used = {}
+    dsu = _DisjointSet(topology.modules)
+    kept, dropped = [], []
+    for i, c in enumerate(topology.connections):
+        for side, m in (("a", c.a), ("b", c.b)):
+            if m not in known:
+                raise _topology_error(f"connection refers to unknown module {m!r}", field=f"connections[{i}].{side}",
+                                 expected="an id listed under modules")
+        if c.a == c.b:
+            raise _topology_error(f"module {c.a!r} is connected to itself", field=f"connections[{i}]",
+                             expected="two different modules")
+        for side, m, f in (("a", c.a, c.face_a), ("b", c.b, c.face_b)):
+            if (m, f) in used:
+                raise _topology_error(f"face {f.value} of module {m!r} is used twice (also connections[{used[(m, f)]}])",
+                                 field=f"connections[{i}].face_{side}", expected="each face in at most one connection")
+            used[(m, f)] = i
+        if c.face_a is Face.BOTTOM and c.face_b is Face.BOTTOM and c.orientation == 1:
+            raise _topology_error(f"BOTTOM-BOTTOM connection between {c.a!r} and {c.b!r} has orientation 1, "
+                             "which cannot be self-assembled on the floor (Sec. 4.2, Fig. 3b)",
+                             field=f"connections[{i}].orientation", expected="orientation 0")
+        if dsu.union(c.a, c.b):
+            kept.append(c)
+        elif spanning_tree:
+            dropped.append(c)
+        else:
+            raise _topology_error(f"connection {c.a!r}-{c.b!r} closes a loop: the topology is not a tree "
+                             "(use --spanning-tree to drop loop-closing connections)",
+                             field=f"connections[{i}]", expected="a tree, |E| = |V| - 1")
+    first = dsu.find(topology.modules[0])
+    for i, m in enumerate(topology.modules):
+        if dsu.find(m) != first:
+            raise _topology_error(f"module {m!r} is not connected to module {topology.modules[0]!r}: "
+                             "the topology is disconnected (Definition 1)", field=f"modules[{i}]",
+                             expected="a connected topology")
+    if dropped:
+        return replace(topology, connections=tuple(kept), dropped=tuple(dropped))
+    return topology
+
+
+def validate(topology: Topology, spanning_tree: bool = False) -> Unfolding:
+    """Run every check and return the unfolded topology (Algorithm 1 root, Eq. 2 poses)."""
+    return unfold(check_structure(topology, spanning_tree))
+
+
+def check_floor(floor: Floor, topology: Topology) -> None:
+    """Check the initial poses of the free modules (Sec. 4.2).
+
+    One pose per target module (physical ids are their own namespace, only the
+    counts must match), finite numbers, helper ids distinct from module ids,
+    and every pair of centres (modules and helpers) at least ``module_width``
+    apart ("d_ij greater than w").
+
+    Raises
+    ------
+    InputError
+        Naming the field (``modules.<id>.x``) and, for a too-close pair, both modules.
+    """
+    n = len(topology.modules)
+    if len(floor.modules) != n:
+        given = len(floor.modules)
+        raise _poses_error(f"{given} module pose{'s' if given != 1 else ''} given for a topology of {n} "
+                           f"module{'s' if n != 1 else ''}", field="modules", expected=f"{n} module poses")
+    names = {}
+    for group, poses in (("modules", floor.modules), ("helpers", floor.helpers)):
+        for m in poses.ids:
+            if str(m) in names:
+                other_group, other = names[str(m)]
+                raise _poses_error(f"{group[:-1]} id {m!r} clashes with {other_group[:-1]} id {other!r}",
+                                   field=f"{group}.{m}",
+                                   expected="distinct ids for all modules and helpers (1 and '1' count as the same)")
+            names[str(m)] = (group, m)
+    for group, poses in (("modules", floor.modules), ("helpers", floor.helpers)):
+        bad = ~np.isfinite(poses.array)
+        if bad.any():
+            i, j = map(int, np.argwhere(bad)[0])
+            raise _poses_error(f"{poses.array[i, j]} is not a finite number", field=f"{group}.{poses.ids[i]}.{'xy'[j] if j < 2 else 'theta'}",
+                             expected="a finite number (metres or radians)")
+    w = topology.module_width
+    ids = [("modules", m) for m in floor.modules.ids] + [("helpers", h) for h in floor.helpers.ids]
+    xy = np.vstack([floor.modules.array[:, :2], floor.helpers.array[:, :2]])
+    pairs = cKDTree(xy).query_pairs(r=w * (1 - 1e-9), output_type="ndarray") if len(xy) > 1 else np.zeros((0, 2), int)
+    if len(pairs):
+        dist = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
+        order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        i, j = pairs[order[0]]
+        (_, a), (gb, b) = ids[i], ids[j]
+        raise _poses_error(f"{a!r} and {b!r} stand {dist[order[0]]:.4f} m apart, closer than the module width {w} m",
+                         field=f"{gb}.{b}", expected=f"centres at least {w} m apart")
+
+
+def overlapping(floor: Floor, width: float, tolerance: float = 1e-3) -> list:
+    """Pairs of modules (and helpers) whose cubes intersect at their floor poses.
+
+    :func:`check_floor` only asks centres to be ``w`` apart (Sec. 4.2), which
+    two cubes at different headings may be and still overlap (they need up to
+    ``w sqrt(2)``).  Each pair closer than that is tested exactly as two
+    squares of side ``w`` (separating axis theorem); an overlap deeper than
+    ``tolerance`` (m; 1 mm by default, so that touching modules seen through
+    motion-capture noise pass) is reported.
+
+    Returns
+    -------
+    list of (a, b, depth)
+        Ids in floor order (modules, then helpers) and the overlap depth, metres.
+    """
+    ids = list(floor.modules.ids) + list(floor.helpers.ids)
+    if len(ids) < 2:
+        return []
+    poses = np.vstack([floor.modules.array, floor.helpers.array])
+    h = width / 2
+    out = []
+    for i, j in sorted(cKDTree(poses[:, :2]).query_pairs(r=width * math.sqrt(2))):
+        axes = [(math.cos(t), math.sin(t)) for t in (poses[i, 2], poses[j, 2])]
+        axes += [(-s, c) for c, s in axes]
+        d = poses[j, :2] - poses[i, :2]
+        depth = math.inf
+        for u in axes:
+            radius = sum(h * (abs(c * u[0] + s * u[1]) + abs(-s * u[0] + c * u[1]))
+                         for c, s in axes[:2])
+            depth = min(depth, radius - abs(d[0] * u[0] + d[1] * u[1]))
+        if depth > tolerance:
+            out.append((ids[i], ids[j], float(depth)))
+    return out

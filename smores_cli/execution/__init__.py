@@ -1,0 +1,28 @@
+"""Execution: one plan executive, two worlds (Sec. 3 and 5.3).
+
+``fleet``
+    The small fleet interface the executive talks to (wheels, EP-Faces, poses).
+``executive``, ``control``
+    Route following, pose adjustment (Eq. 6), approach, helpers and retries.
+``ideal_fleet``
+    An exact fleet (Eq. 4, ideal EP-Faces) for tests and the emulator.
+``session``
+    One logged run: the executive, the MCAP log, the report.
+``sim``
+    The PyBullet world and ``smores simulate``.
+``link``
+    The UDP protocol, the UDP fleet, the emulator and ``smores execute``.
+"""
+
+from smores_cli._exports import lazy_exports
+
+_NAMES = {
+    "Fleet": "fleet", "floor_poses": "fleet", "start_poses": "fleet",
+    "execute": "executive", "require_routes": "executive",
+    "IdealFleet": "ideal_fleet",
+    "run_session": "session",
+    "simulate": "sim.simulate",
+    "execute_on_fleet": "link.execute", "serve": "link.emulator", "read_key": "link.protocol",
+}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = lazy_exports(__name__, _NAMES)

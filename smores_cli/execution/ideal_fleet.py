@@ -1,0 +1,217 @@
+"""An ideal fleet: exact differential-drive kinematics (Eq. 4) and ideal EP-Face connectors.
+
+A :class:`~smores_cli.execution.fleet.Fleet` without physics: every free module
+integrates its commanded ``(v, omega)`` exactly; an energised face snaps to a
+face of another module in its area of acceptance (Sec. 3: within 4 mm along
+the normal, 7 mm across it, normals opposed within 10 degrees); a module
+connected to the structure stands still; a module lifted by a helper's TOP
+(Sec. 5.3.3) moves rigidly with the helper, and a helper holding a module
+that has joined the structure cannot move until it lets go.  Bodies do not
+collide: the plans' own safety (checked by :mod:`smores_cli.verify.checking`) is
+what keeps them apart.
+
+It is what the executive's tests and the UDP emulator run against; the
+PyBullet world (:mod:`smores_cli.execution.sim.world`) adds contact physics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from smores_cli.core import Face, compose, connection_key, id_key, relative, wrap_angle
+
+from .fleet import MocapSample
+
+__all__ = ["ACCEPT_ANGLE", "ACCEPT_NORMAL", "ACCEPT_PARALLEL", "IdealFleet", "mates"]
+
+ACCEPT_NORMAL = 0.004  # m: gap along the face normal within which EP-Faces snap (Sec. 3)
+ACCEPT_PARALLEL = 0.007  # m: offset across the face
+ACCEPT_ANGLE = math.radians(10.0)  # rad: how far from opposed the two normals may be
+
+
+def _face(pose, face: Face, width: float):
+    """Centre (x, y) and outward normal angle of ``face`` of a module at ``pose``."""
+    a = pose[2] + face.angle
+    return pose[0] + width / 2 * math.cos(a), pose[1] + width / 2 * math.sin(a), a
+
+
+def _mated(pose_a, face_a: Face, face_b: Face, width: float) -> np.ndarray:
+    """The pose of a module whose ``face_b`` is mated exactly to ``face_a`` of a module at ``pose_a``."""
+    na = pose_a[2] + face_a.angle
+    th = float(wrap_angle(na + math.pi - face_b.angle))
+    return np.array([pose_a[0] + width * math.cos(na), pose_a[1] + width * math.sin(na), th])
+
+
+def mates(pose_a, face_a: Face, pose_b, face_b: Face, width: float) -> bool:
+    """Whether two faces are in each other's area of acceptance (Sec. 3)."""
+    xa, ya, na = _face(pose_a, face_a, width)
+    xb, yb, nb = _face(pose_b, face_b, width)
+    if abs(float(wrap_angle(na - nb - math.pi))) > ACCEPT_ANGLE:
+        return False
+    dx, dy = xb - xa, yb - ya
+    c, s = math.cos(na), math.sin(na)
+    return abs(c * dx + s * dy) <= ACCEPT_NORMAL and abs(-s * dx + c * dy) <= ACCEPT_PARALLEL
+
+
+class IdealFleet:
+    """Modules and helpers on an ideal floor.
+
+    Parameters
+    ----------
+    poses : dict
+        ``id -> (x, y, theta)`` at the start (m, rad), modules and helpers.
+    helpers : iterable
+        Ids of helping modules.
+    module_width : float
+        w, metres.
+    connections : iterable
+        ``(a, face_a, b, face_b)`` held at the start.
+    seed, pose_noise, heading_noise
+        Motion-capture noise (Gaussian, m and rad), reproducible per seed.
+    max_speed, max_turn_rate : float
+        Commands are clipped to these (m/s, rad/s).
+    """
+
+    def __init__(self, poses: dict, helpers=(), module_width: float = 0.08, connections=(), seed: int = 0,
+                 pose_noise: float = 0.0, heading_noise: float = 0.0, max_speed: float = 0.2,
+                 max_turn_rate: float = 3.0, mocap_hz: float = 100.0):
+        self._ids = sorted(poses, key=id_key)
+        self.pose = {e: np.array(poses[e], dtype=float) for e in self._ids}
+        self.helpers = set(helpers)
+        self.width = module_width
+        self.cmd = {e: (0.0, 0.0) for e in self._ids}
+        self.on: set = set()  # energised (id, face)
+        self.held: dict = {}  # connection key -> None
+        for a, fa, b, fb in connections:
+            self.held[connection_key(a, fa, b, fb)] = None
+        self.carry: dict = {}  # lifted module -> (helper, its pose in the helper's frame)
+        self._frozen = None
+        self.rng = np.random.default_rng(seed)
+        self.noise = (pose_noise, heading_noise)
+        self.limits = (max_speed, max_turn_rate)
+        self.t = 0.0
+        self.mocap_period = 1.0 / mocap_hz
+        self._next_mocap = 0.0
+        self._samples: dict = {}
+        self._sample()
+
+    # -- Fleet --------------------------------------------------------------------------------------------
+    def ids(self) -> list:
+        return list(self._ids)
+
+    def time(self) -> float:
+        return self.t
+
+    def mocap(self) -> dict:
+        return dict(self._samples)
+
+    def drive(self, module, v: float, omega: float) -> None:
+        vmax, wmax = self.limits
+        self.cmd[module] = (max(-vmax, min(vmax, v)), max(-wmax, min(wmax, omega)))
+
+    def set_connector(self, module, face: Face, on: bool) -> None:
+        key = (module, Face(face))
+        if on:
+            self.on.add(key)
+            return
+        self.on.discard(key)
+        for c in [c for c in self.held if (c[0], c[1]) == key or (c[2], c[3]) == key]:
+            other = (c[2], c[3]) if (c[0], c[1]) == key else (c[0], c[1])
+            if other not in self.on:
+                del self.held[c]
+        self.carry = {m: hp for m, hp in self.carry.items() if self._holds(hp[0], m)}
+
+    def connections(self) -> set:
+        return set(self.held)
+
+    def step(self, dt: float) -> None:
+        n = max(1, round(dt / 0.005))
+        for _ in range(n):
+            self._integrate(dt / n)
+            self._snap()
+            self.t += dt / n
+            if self.t + 1e-12 >= self._next_mocap:
+                self._sample()
+
+    def stop(self) -> None:
+        for e in self._ids:
+            self.cmd[e] = (0.0, 0.0)
+
+    # -- ground truth (tests and logs only) -----------------------------------------------------------------
+    def true_poses(self) -> dict:
+        return {e: tuple(float(x) for x in p) for e, p in self.pose.items()}
+
+    def lifted(self) -> set:
+        return set(self.carry)
+
+    # -- world ------------------------------------------------------------------------------------------------
+    def _holds(self, helper, m) -> bool:
+        return any({(c[0], c[1]), (c[2], c[3])} >= {(helper, Face.TOP)} and m in (c[0], c[2]) for c in self.held)
+
+    def _is_lift(self, c) -> bool:
+        return (c[0] in self.helpers and c[1] == Face.TOP) or (c[2] in self.helpers and c[3] == Face.TOP)
+
+    def _in_structure(self, e) -> bool:
+        """A module with a connection other than a helper's lift."""
+        return e not in self.helpers and any(e in (c[0], c[2]) and not self._is_lift(c) for c in self.held)
+
+    def _stuck(self, e) -> bool:
+        """A helper holding a module that has joined the structure cannot move."""
+        return e in self.helpers and any(h == e and self._in_structure(m) for m, (h, _) in self.carry.items())
+
+    def _integrate(self, dt):
+        key = (len(self.held), tuple(self.held), tuple(self.carry))
+        if self._frozen is None or self._frozen[0] != key:  # connections change rarely: cache who cannot move
+            self._frozen = (key, {e for e in self._ids if self._in_structure(e) or self._stuck(e)})
+        frozen = self._frozen[1]
+        for e in self._ids:
+            if e in self.carry or e in frozen:
+                continue
+            v, om = self.cmd[e]
+            p = self.pose[e]
+            if abs(om) < 1e-12:
+                p[0] += v * math.cos(p[2]) * dt
+                p[1] += v * math.sin(p[2]) * dt
+            else:  # exact arc
+                th1 = p[2] + om * dt
+                p[0] += v / om * (math.sin(th1) - math.sin(p[2]))
+                p[1] -= v / om * (math.cos(th1) - math.cos(p[2]))
+                p[2] = th1
+        for m, (h, local) in self.carry.items():
+            if m not in frozen:
+                self.pose[m] = compose(self.pose[h], local[None, :])[0]
+
+    def _snap(self):
+        used = self._used()
+        for e, face in sorted(self.on - used, key=lambda k: (id_key(k[0]), k[1].value)):  # faces still free
+            for o in self._ids:
+                if o == e or math.dist(self.pose[e][:2], self.pose[o][:2]) > 1.5 * self.width:
+                    continue
+                for of in Face:
+                    key = connection_key(e, face, o, of)
+                    used = self._used() if used is None else used
+                    if key in self.held or (e, face) in used or (o, of) in used:
+                        continue
+                    if mates(self.pose[e], face, self.pose[o], of, self.width):
+                        self.held[key] = None
+                        used = None
+                        if e in self.helpers and face == Face.TOP and not self._in_structure(o):
+                            self.pose[o] = _mated(self.pose[e], face, of, self.width)  # lifted onto the helper
+                            self.carry[o] = (e, relative(self.pose[e], self.pose[o][None, :])[0])
+                        else:  # the faces pull the energised module home
+                            self.pose[e] = _mated(self.pose[o], of, face, self.width)
+
+    def _used(self) -> set:
+        return {(c[0], c[1]) for c in self.held} | {(c[2], c[3]) for c in self.held}
+
+    def _sample(self):
+        sp, sh = self.noise
+        for e in self._ids:
+            x, y, th = self.pose[e]
+            if sp or sh:
+                dx, dy, dth = self.rng.normal(0.0, 1.0, 3) * (sp, sp, sh)
+                x, y, th = x + dx, y + dy, th + dth
+            self._samples[e] = MocapSample(e, self.t, float(x), float(y), float(wrap_angle(th)))
+        self._next_mocap = self.t + self.mocap_period

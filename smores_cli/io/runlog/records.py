@@ -1,0 +1,231 @@
+"""MCAP run logs: what ``smores simulate --log`` records, and the reader ``smores plot`` uses.
+
+A run log is an `MCAP <https://mcap.dev>`_ file with JSON messages (message
+encoding ``"json"``) described by JSON Schemas (schema encoding
+``"jsonschema"``), so Foxglove opens it as is.  Times are seconds from the
+start of the run; MCAP log and publish times are those seconds in
+nanoseconds.  Units are metres, radians, seconds.
+
+Topics
+------
+``/modules/<id>/pose``
+    ``foxglove.PoseInFrame``: the module's pose in ``world``; z is half the
+    module width (the cube's centre), orientation the heading about z.
+``/tf``
+    ``foxglove.FrameTransforms``: ``world -> module_<id>`` for every module.
+``/scene``
+    ``foxglove.SceneUpdate``: one cube entity ``module_<id>`` per module,
+    coloured by role (free module, docked module, helper), with its id as a
+    label.
+``/events``
+    ``foxglove.Log``: human-readable ``"<kind>: module <id> <message>"``, plus
+    three extra string fields ``kind``, ``module`` and ``detail`` (Foxglove's
+    ``Log`` schema does not forbid extra properties) so the reader gets them
+    back exactly.
+``/modules/<id>/cmd``
+    ``smores.ModuleCommand`` (``schemas/smores.ModuleCommand.schema.json``).
+``/modules/<id>/alignment``
+    ``smores.Alignment`` (``schemas/smores.Alignment.schema.json``).
+
+Attachments (``application/json``) hold documents such as ``plan.json`` and
+``report.json``; the metadata record ``smores.run`` holds the module ids with
+their types (a JSON list), the helper ids and the module width, so the reader
+restores ids exactly (``3`` and ``"H0"``).
+
+The schemas of the ``foxglove.*`` topics are smores' own copies, written
+here as Python dicts (``FOXGLOVE_SCHEMAS``): the subset of Foxglove's schemas
+that smores emits, with the same field names, types and titles.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+
+from ..schemas import schema as smores_schema
+
+__all__ = [
+    "EVENTS_TOPIC",
+    "FOXGLOVE_SCHEMAS",
+    "RUN_METADATA",
+    "SCENE_TOPIC",
+    "SMORES_SCHEMAS",
+    "TF_TOPIC",
+    "WORLD",
+    "alignment_topic",
+    "command_topic",
+    "pose_topic",
+]
+
+EVENTS_TOPIC = "/events"
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+RUN_METADATA = "smores.run"
+"""Name of the metadata record describing the run (ids and their types, helpers, module width)."""
+
+WORLD = "world"
+_NS = 1_000_000_000
+_MAGIC = b"\x89MCAP0\r\n"
+_ID_TEXT = re.compile(r"[A-Za-z0-9_.\-]+")
+_INT_TEXT = re.compile(r"-?[0-9]+")
+_KIND_TEXT = re.compile(r"[A-Za-z0-9_.\-]+")
+_MODULE_TOPIC = re.compile(r"/modules/([^/]+)/(pose|cmd|alignment)")
+
+# Scene colours (r, g, b, a): paper's Fig. 17 draws helpers blue.
+_FREE_COLOR = {"r": 0.96, "g": 0.62, "b": 0.16, "a": 1.0}
+_DOCKED_COLOR = {"r": 0.24, "g": 0.70, "b": 0.33, "a": 1.0}
+_HELPER_COLOR = {"r": 0.20, "g": 0.44, "b": 0.86, "a": 1.0}
+_LABEL_COLOR = {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}
+
+
+# --------------------------------------------------------------------------- schemas
+
+def _time(title: str = "time") -> dict:
+    return {"type": "object", "title": title,
+            "properties": {"sec": {"type": "integer", **({"minimum": 0} if title == "time" else {})},
+                           "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+
+
+def _object(title: str, props: dict, required=None) -> dict:
+    return {"title": title, "type": "object", "properties": props, "required": list(required or props)}
+
+
+def _numbers(title: str, names: str) -> dict:
+    return _object(title, {n: {"type": "number"} for n in names})
+
+
+_VECTOR3 = _numbers("foxglove.Vector3", "xyz")
+_QUATERNION = _numbers("foxglove.Quaternion", "xyzw")
+_COLOR = _numbers("foxglove.Color", "rgba")
+_POSE = _object("foxglove.Pose", {"position": _VECTOR3, "orientation": _QUATERNION})
+_UNUSED = {"type": "array", "items": {"type": "object", "properties": {}},
+           "description": "not used by smores (always empty)"}
+
+
+def _root(title: str, description: str, props: dict, required=None) -> dict:
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "description": description,
+            **_object(title, props, required)}
+
+
+_LOG_LEVEL = {"title": "foxglove.LogLevel", "description": "Log level",
+              "oneOf": [{"title": name, "const": i} for i, name in
+                        enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))]}
+
+_ENTITY = _object("foxglove.SceneEntity", {
+    "timestamp": _time(), "frame_id": {"type": "string"}, "id": {"type": "string"},
+    "lifetime": _time("duration"), "frame_locked": {"type": "boolean"},
+    "metadata": {"type": "array", "items": _object("foxglove.KeyValuePair",
+                                                     {"key": {"type": "string"}, "value": {"type": "string"}})},
+    "arrows": _UNUSED,
+    "cubes": {"type": "array", "items": _object("foxglove.CubePrimitive",
+                                                  {"pose": _POSE, "size": _VECTOR3, "color": _COLOR})},
+    "spheres": _UNUSED, "cylinders": _UNUSED, "lines": _UNUSED, "triangles": _UNUSED,
+    "texts": {"type": "array", "items": _object("foxglove.TextPrimitive", {
+        "pose": _POSE, "billboard": {"type": "boolean"}, "font_size": {"type": "number"},
+        "scale_invariant": {"type": "boolean"}, "color": _COLOR, "text": {"type": "string"}})},
+    "models": _UNUSED,
+})
+
+_DELETION = _object("foxglove.SceneEntityDeletion", {
+    "timestamp": _time(),
+    "type": {"title": "foxglove.SceneEntityDeletionType",
+             "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}]},
+    "id": {"type": "string"},
+})
+
+FOXGLOVE_SCHEMAS = {
+    "foxglove.PoseInFrame": _root(
+        "foxglove.PoseInFrame", "A timestamped pose for an object or reference frame in 3D space",
+        {"timestamp": _time(), "frame_id": {"type": "string"}, "pose": _POSE}),
+    "foxglove.FrameTransforms": _root(
+        "foxglove.FrameTransforms", "An array of FrameTransform messages",
+        {"transforms": {"type": "array", "items": _object("foxglove.FrameTransform", {
+            "timestamp": _time(), "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+            "translation": _VECTOR3, "rotation": _QUATERNION})}}),
+    "foxglove.SceneUpdate": _root(
+        "foxglove.SceneUpdate", "An update to the entities displayed in a 3D scene",
+        {"deletions": {"type": "array", "items": _DELETION}, "entities": {"type": "array", "items": _ENTITY}}),
+    "foxglove.Log": _root(
+        "foxglove.Log", "A log message (smores adds the event kind, module id and detail as strings)",
+        {"timestamp": _time(), "level": _LOG_LEVEL, "message": {"type": "string"}, "name": {"type": "string"},
+         "file": {"type": "string"}, "line": {"type": "integer", "minimum": 0},
+         "kind": {"type": "string", "description": "smores event kind, e.g. docked"},
+         "module": {"type": "string", "description": "module id as in the topic names; empty for none"},
+         "detail": {"type": "string", "description": "the event's message as smores was given it"}},
+        required=("timestamp", "level", "message", "name", "file", "line")),
+}
+"""JSON Schemas smores embeds for the ``foxglove.*`` topics (compatible with Foxglove's own)."""
+
+SMORES_SCHEMAS = ("smores.ModuleCommand", "smores.Alignment")
+"""smores' own message schemas, in ``schemas/<name>.schema.json``."""
+
+
+def _schema_bytes(name: str) -> bytes:
+    doc = FOXGLOVE_SCHEMAS[name] if name in FOXGLOVE_SCHEMAS else smores_schema(name)
+    return json.dumps(doc, separators=(",", ":")).encode()
+
+
+# --------------------------------------------------------------------------- encoding helpers
+
+def pose_topic(module) -> str:
+    """``/modules/<id>/pose``."""
+    return f"/modules/{module}/pose"
+
+
+def command_topic(module) -> str:
+    """``/modules/<id>/cmd``."""
+    return f"/modules/{module}/cmd"
+
+
+def alignment_topic(module) -> str:
+    """``/modules/<id>/alignment``."""
+    return f"/modules/{module}/alignment"
+
+
+def _normal_id(module):
+    """numpy integers -> int; anything else unchanged."""
+    return int(module) if isinstance(module, np.integer) else module
+
+
+def _id_text(module) -> str:
+    """The id as it appears in topic and frame names; rejects ids that cannot be one."""
+    if isinstance(module, bool) or not isinstance(module, (int, str)):
+        raise ValueError(f"module id {module!r} is not an int or a str")  # noqa: TRY004 - one error for every bad id
+    text = str(module)
+    if not _ID_TEXT.fullmatch(text):
+        raise ValueError(f"module id {module!r} cannot be a topic name (use letters, digits, _ . -)")
+    return text
+
+
+def _ns(t) -> int:
+    """Seconds from the start of the run -> nanoseconds (MCAP log time)."""
+    t = float(t)
+    if not math.isfinite(t) or t < 0:
+        raise ValueError(f"time {t!r} s is not a finite number of seconds >= 0")
+    return round(t * 1e9)
+
+
+def _stamp(ns: int) -> dict:
+    sec, nsec = divmod(ns, _NS)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _quaternion(theta: float) -> dict:
+    """Rotation by ``theta`` (rad) about z."""
+    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
+
+
+def _floats(topic: str, names: tuple, *values) -> tuple:
+    """``values`` as finite floats (JSON has no NaN or infinity)."""
+    out = tuple(map(float, values))
+    if not all(map(math.isfinite, out)):
+        key, value = next((k, v) for k, v in zip(names, out) if not math.isfinite(v))
+        raise ValueError(f"{topic}: {key} = {value!r} is not finite (JSON has no NaN or infinity)")
+    return out
+
+
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+

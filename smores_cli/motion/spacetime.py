@@ -1,0 +1,440 @@
+"""Space-time reservations on the routing grid and single-agent A* over them (Sec. 5.3.1, 6).
+
+The routing grid has square cells of side ``c`` (``Kinematics.cell``, 10 cm in
+Sec. 6) in m_tau's frame, node ``(i, j)`` at ``(i c, j c)``.  Time is cut into
+steps of ``tau = c / v_max``: the time a module needs to drive from a node to
+its neighbour.  A module on the grid is at a node with its heading along one of
+the two grid axes (it drives forwards or backwards along it, Eq. 4); in one step
+it waits, or drives to a neighbour along its axis; a quarter turn in place
+takes ``turn_steps`` steps.
+
+Safety rule.  During step ``k`` (the time ``[k tau, (k+1) tau)``) a module
+*holds* the node it is at and, while driving, the node it drives to.  Two
+modules never hold the same node in the same step.  With ``c >= w`` this keeps
+their centres at least ``c >= w`` apart: two centres that move synchronously
+at the same speed between distinct pairs of grid nodes never come closer than
+one cell (checked exhaustively over the neighbour offsets).  Things that are
+not on the grid (a docked module, a docking manoeuvre) hold every node within
+``r = sqrt(w^2 + (c/2)^2)`` of them: a centre on an edge whose two end nodes lie
+outside that radius is at least ``w`` from them.
+
+Holders are *busy* (a step interval: a module on the grid), *off-grid* (a
+step interval: a docking manoeuvre, or a virtual node standing for a pair of
+manoeuvres that must not overlap in time), *idle* (a module standing at a node
+from some step on, until it is given a route) or *structure* (a docked module,
+forever from the step it is in place).  Off-grid holders and structure keep
+modules on the grid away; among themselves they are kept apart by exact
+geometry (virtual nodes and the docking order), not by shared nodes.
+
+References
+----------
+Silver, D. (2005). Cooperative pathfinding.  AIIDE.
+Binder, B., Beck, F., Konig, F., Bader, M. (2019). Multi robot route planning
+(MRRP): extended spatial-temporal prioritized planning.  IROS.
+Pohl, I. (1970). Heuristic search viewed as path finding in a graph.
+Artificial Intelligence 1(3-4).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import deque
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from smores_cli.core import point_path_distance
+
+__all__ = ["Grid", "Reservations", "breadth_first", "clearance_radius", "distance_field", "flood", "search"]
+
+
+def clearance_radius(width: float, cell: float) -> float:
+    """r = sqrt(w^2 + (c/2)^2), metres: the radius around an off-grid centre whose nodes it holds."""
+    return math.sqrt(width * width + cell * cell / 4)
+
+
+class Grid:
+    """A bounded rectangle of routing-grid nodes, numbered ``(i - i0) * nj + (j - j0)``.
+
+    Parameters
+    ----------
+    cell : float
+        Side of a cell, metres.
+    lo, hi : tuple of int
+        Smallest and largest ``(i, j)`` inside the grid.
+    """
+
+    def __init__(self, cell: float, lo: tuple, hi: tuple):
+        self.cell = float(cell)
+        self.i0, self.j0 = int(lo[0]), int(lo[1])
+        self.ni, self.nj = int(hi[0]) - self.i0 + 1, int(hi[1]) - self.j0 + 1
+        self.size = self.ni * self.nj
+        ni, nj = self.ni, self.nj
+        # along[axis][node]: the neighbours one cell either way along that axis (None off the grid)
+        self.along = (
+            [(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
+            [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)],
+        )
+
+    def edges(self) -> tuple:
+        """``(u, v)``: int arrays of every pair of neighbouring nodes, each pair once."""
+        if not hasattr(self, "_edges"):
+            ids = np.arange(self.size).reshape(self.ni, self.nj)
+            u = np.concatenate([ids[:-1, :].ravel(), ids[:, :-1].ravel()])
+            v = np.concatenate([ids[1:, :].ravel(), ids[:, 1:].ravel()])
+            self._edges = (u, v)
+        return self._edges
+
+    def node(self, i: int, j: int) -> int | None:
+        """The node at lattice ``(i, j)``, or ``None`` outside the grid."""
+        a, b = i - self.i0, j - self.j0
+        if 0 <= a < self.ni and 0 <= b < self.nj:
+            return a * self.nj + b
+        return None
+
+    def ij(self, node: int) -> tuple:
+        a, b = divmod(node, self.nj)
+        return a + self.i0, b + self.j0
+
+    def xy(self, node: int) -> np.ndarray:
+        """Centre of a node, metres (m_tau's frame)."""
+        i, j = self.ij(node)
+        return np.array([i * self.cell, j * self.cell])
+
+    def step(self, node: int, axis: int, sign: int) -> int | None:
+        """The neighbour one cell along ``axis`` (0: x, 1: y) in direction ``sign``."""
+        return self.along[axis][node][0 if sign > 0 else 1]
+
+    def neighbours(self, node: int) -> list:
+        """The (up to four) nodes one cell away."""
+        return [m for axis in (0, 1) for m in self.along[axis][node] if m is not None]
+
+    def border(self) -> set:
+        """Nodes on the edge of the grid."""
+        return {n for n in range(self.size) if len(self.neighbours(n)) < 4}
+
+    def near(self, x: float, y: float, radius: float) -> list:
+        """Nodes closer than ``radius`` to ``(x, y)``, nearest first (ties by number)."""
+        c = self.cell
+        out = []
+        for i in range(math.floor((x - radius) / c), math.ceil((x + radius) / c) + 1):
+            for j in range(math.floor((y - radius) / c), math.ceil((y + radius) / c) + 1):
+                d = math.hypot(i * c - x, j * c - y)
+                n = self.node(i, j)
+                if d < radius and n is not None:
+                    out.append((d, n))
+        out.sort()
+        return [n for _, n in out]
+
+    def near_path(self, points: np.ndarray, radius: float) -> set:
+        """Nodes closer than ``radius`` to a polyline through ``points`` (k, 2), metres."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        c = self.cell
+        lo = points.min(axis=0) - radius
+        hi = points.max(axis=0) + radius
+        ii, jj = np.meshgrid(np.arange(math.floor(lo[0] / c), math.ceil(hi[0] / c) + 1),
+                             np.arange(math.floor(lo[1] / c), math.ceil(hi[1] / c) + 1), indexing="ij")
+        cand = np.column_stack([ii.ravel(), jj.ravel()])
+        d = point_path_distance(cand * c, points)
+        out = set()
+        for (i, j) in cand[d < radius - 1e-12]:
+            n = self.node(int(i), int(j))
+            if n is not None:
+                out.add(n)
+        return out
+
+    def manhattan(self, a: int, b: int) -> tuple:
+        ai, aj = divmod(a, self.nj)
+        bi, bj = divmod(b, self.nj)
+        return abs(ai - bi), abs(aj - bj)
+
+
+def flood(grid: Grid, seeds, passable, reached: set) -> list:
+    """Grow ``reached`` from ``seeds`` over nodes where ``passable(node)``; return the nodes added, in order."""
+    added = [n for n in dict.fromkeys(seeds) if n not in reached and passable(n)]
+    reached.update(added)
+    queue = deque(added)
+    while queue:
+        for v in grid.neighbours(queue.popleft()):
+            if v not in reached and passable(v):
+                reached.add(v)
+                added.append(v)
+                queue.append(v)
+    return added
+
+
+def breadth_first(grid: Grid, start: int, passable):
+    """Nodes reachable from ``start`` over ``passable`` nodes, nearest first.
+
+    Yields ``(node, prev)``: ``prev`` maps every node seen so far to the one it
+    was reached from (``start`` to ``None``), so a path can be read back.
+    """
+    prev, queue = {start: None}, deque([start])
+    while queue:
+        u = queue.popleft()
+        yield u, prev
+        for v in grid.neighbours(u):
+            if v not in prev and passable(v):
+                prev[v] = u
+                queue.append(v)
+
+
+def distance_field(grid: Grid, goals, blocked) -> list:
+    """Steps from every node to the nearest of ``goals`` (a node or nodes) avoiding the ``blocked`` nodes
+    (breadth first, scipy's csgraph); -1 where none can be reached.
+
+    With ``blocked`` holding only what stays blocked for the rest of a search
+    (structure already in place), the field is an admissible heuristic for
+    :func:`search` and its unreachable nodes can be pruned.
+    """
+    seeds = [goals] if isinstance(goals, int) else sorted(goals)
+    ok = np.ones(grid.size, dtype=bool)
+    ok[np.fromiter(blocked, dtype=np.intp)] = False
+    ok[seeds] = True
+    u, v = grid.edges()
+    keep = ok[u] & ok[v]
+    graph = csr_matrix((np.ones(int(keep.sum())), (u[keep], v[keep])), shape=(grid.size, grid.size))
+    dist = dijkstra(graph, directed=False, unweighted=True, indices=seeds, min_only=True)
+    return np.where(np.isfinite(dist), dist, -1).astype(int).tolist()
+
+
+class Reservations:
+    """Who holds which node when (steps of ``tau``); see the module docstring.
+
+    Parameters
+    ----------
+    nodes : int
+        Number of grid nodes (``Grid.size``).
+    virtual : int
+        Number of *virtual* nodes, numbered from ``nodes`` on: shared tokens
+        that keep two manoeuvres apart in time.
+    """
+
+    def __init__(self, nodes: int, virtual: int = 0):
+        self.nodes = nodes
+        self.size = nodes + virtual
+        self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
+        self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
+        self.last: dict = {}       # node -> last busy step
+        self.last_off: dict = {}   # node -> last off-grid step
+        self.idle: dict = {}       # node -> (owner, since)
+        self.idle_at: dict = {}    # owner -> node
+        self.structure: dict = {}  # node -> first step it is held for ever
+
+    def free(self, node: int, k: int, owner) -> bool:
+        """Whether ``owner`` may hold ``node`` (on the grid) during step ``k``."""
+        return self.free_for(owner)(node, k)
+
+    def free_for(self, owner):
+        """``free(node, k)``: :meth:`free` for one owner, as a fast closure for searches."""
+        size = self.size
+        busy, offgrid, structure, idle = self.busy.get, self.offgrid.get, self.structure.get, self.idle.get
+
+        def free(node: int, k: int) -> bool:
+            key = k * size + node
+            v = busy(key)
+            if v is not None and owner not in v:
+                return False
+            v = offgrid(key)
+            if v is not None and owner not in v:
+                return False
+            s = structure(node)
+            if s is not None and s <= k:
+                return False
+            d = idle(node)
+            return d is None or d[0] == owner or d[1] > k
+        return free
+
+    def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
+        """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
+        size = self.size
+        for k in range(k0, k1):
+            v = table.get(k * size + node)
+            if v is not None and not any(o in v for o in owners):
+                return k
+        return None
+
+    def open(self, node: int, k0: int, k1: int, owners) -> bool:
+        """No busy, off-grid or idle holder but ``owners`` on ``node`` in steps ``[k0, k1)`` (structure ignored)."""
+        if self._taken(self.busy, node, k0, k1, owners) is not None \
+                or self._taken(self.offgrid, node, k0, k1, owners) is not None:
+            return False
+        d = self.idle.get(node)
+        return d is None or d[0] in owners or d[1] >= k1
+
+    def opens(self, node: int, k0: int, k1: int, owners) -> int:
+        """Earliest step ``k`` in ``[k0, k1]`` from which ``node`` is :meth:`open` till ``k1``."""
+        size = self.size
+        for k in range(k1 - 1, k0 - 1, -1):
+            for table in (self.busy, self.offgrid):
+                v = table.get(k * size + node)
+                if v is not None and not any(o in v for o in owners):
+                    return k + 1
+        return k0
+
+    def clash(self, node: int, k0: int, k1: int, owners) -> int | None:
+        """First step in ``[k0, k1)`` at which a manoeuvre of ``owners`` may not hold ``node``.
+
+        A grid node clashes with modules on the grid; a virtual node with the
+        other manoeuvre it stands for.
+        """
+        return self._taken(self.busy if node < self.nodes else self.offgrid, node, k0, k1, owners)
+
+    def hold(self, node: int, k0: int, k1: int, owners: tuple, offgrid: bool = False):
+        """``owners`` hold ``node`` during steps ``[k0, k1)`` (on the grid, or by a manoeuvre off it)."""
+        size = self.size
+        table = self.offgrid if offgrid else self.busy
+        for k in range(k0, k1):
+            key = k * size + node
+            v = table.get(key)
+            table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+        last = self.last_off if offgrid else self.last
+        if k1 > k0 and last.get(node, -1) < k1 - 1:
+            last[node] = k1 - 1
+
+    def release(self, node: int, k0: int, k1: int, owner):
+        """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
+        size = self.size
+        for k in range(k0, k1):
+            key = k * size + node
+            v = self.busy.get(key)
+            if v is not None:
+                rest = tuple(o for o in v if o != owner)
+                if rest:
+                    self.busy[key] = rest
+                else:
+                    del self.busy[key]
+
+    def forever_free(self, node: int, k: int, owners=(), offgrid: bool = False) -> bool:
+        """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle; with
+        ``offgrid``, no manoeuvre of others either)."""
+        if self._taken(self.busy, node, k, self.last.get(node, -1) + 1, owners) is not None:
+            return False
+        if offgrid and self._taken(self.offgrid, node, k, self.last_off.get(node, -1) + 1, owners) is not None:
+            return False
+        d = self.idle.get(node)
+        return d is None or d[0] in owners
+
+    def set_idle(self, owner, node: int, since: int):
+        self.idle[node] = (owner, since)
+        self.idle_at[owner] = node
+
+    def clear_idle(self, owner, until: int) -> tuple | None:
+        """End ``owner``'s idle stand at step ``until`` (it held its node busy till then); return (node, since)."""
+        node = self.idle_at.pop(owner, None)
+        if node is None:
+            return None
+        _, since = self.idle.pop(node)
+        self.hold(node, since, until, (owner,))
+        return node, since
+
+    def add_structure(self, nodes, since: int):
+        for n in nodes:
+            if self.structure.get(n, math.inf) > since:
+                self.structure[n] = since
+
+
+def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, goal: int, accept,
+           turn_steps: int, max_expansions: int = 20000, horizon: int | None = None, earliest: int = 0,
+           field=None, weight: float = 1.0):
+    """Earliest timed grid path from ``(node, axis)`` at step ``k0`` to ``goal`` (A*, Silver 2005).
+
+    Parameters
+    ----------
+    goal : int or set of int
+        The node to reach, or nodes any of which will do (then ``field`` is
+        required and guides the search).
+    accept : callable
+        ``accept(k)`` (``accept(k, node)`` for a set of goals): whether
+        arriving at the goal at step ``k`` will do (for instance: it can wait
+        there until its manoeuvre starts).
+    turn_steps : int
+        Steps of a quarter turn in place.
+    earliest : int
+        A step before which no arrival is accepted: the heuristic counts the
+        wait for it, so the search does not explore every way to wait.
+    field : list of int, optional
+        A :func:`distance_field` to ``goal`` around obstacles that stay: a
+        sharper heuristic than the Manhattan distance, and nodes it cannot
+        reach are not entered.
+    weight : float
+        Weighted A* (Pohl 1970): priority ``k + weight * h``.  Above 1 the
+        search expands far fewer states and the arrival may be up to
+        ``weight`` times the earliest.
+
+    Returns
+    -------
+    list of (k, node, axis) or None
+        The states from ``k0`` to the arrival, one per move (a wait is a move);
+        ``None`` if none is found within ``max_expansions`` expansions.
+    """
+    nj = grid.nj
+    free = res.free_for(owner)
+    if isinstance(goal, int):
+        gi, gj = divmod(goal, nj)
+
+        def done(n, k):
+            return n == goal and accept(k)
+    else:
+        gi = None
+
+        def done(n, k):
+            return n in goal and accept(k, n)
+
+    def h(n, a, k):
+        if gi is None:
+            d = field[n]
+            return d if k + d >= earliest else earliest - k
+        ci, cj = divmod(n, nj)
+        di, dj = abs(ci - gi), abs(cj - gj)
+        d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
+        if field is not None and field[n] > d:
+            d = field[n]
+        return d if k + d >= earliest else earliest - k
+
+    h0 = h(node, axis, k0)
+    limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
+    # a state (node, axis, step) is the int (2 * step + axis) * size + node: cheaper to hash than a tuple
+    size = grid.size
+    start = (2 * k0 + axis) * size + node
+    heap = [(k0 + weight * h0, h0, 0, start)]
+    parent = {start: None}
+    count = 0
+    expansions = 0
+    pop, push, along = heapq.heappop, heapq.heappush, grid.along
+    turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
+    while heap:
+        state = pop(heap)[3]
+        ka, n = divmod(state, size)
+        k, a = ka >> 1, ka & 1
+        if done(n, k):
+            path = []
+            while state is not None:
+                ka, n = divmod(state, size)
+                path.append((ka >> 1, n, ka & 1))
+                state = parent[state]
+            return path[::-1]
+        expansions += 1
+        if expansions > max_expansions:
+            return None
+        if k >= limit or not free(n, k):
+            continue
+        k1 = k + 1
+        base = (2 * k1 + a) * size
+        succ = [(base + n, n, a, k1)]
+        for m in along[a][n]:
+            if m is not None and free(m, k) and (field is None or field[m] >= 0):
+                succ.append((base + m, m, a, k1))
+        if not turn_wait or all(free(n, k + dk) for dk in turn_wait):
+            kt = k + turn_steps
+            succ.append(((2 * kt + 1 - a) * size + n, n, 1 - a, kt))
+        for st, sn, sa, sk in succ:
+            if st in parent:
+                continue
+            parent[st] = state
+            hs = h(sn, sa, sk)
+            count += 1
+            push(heap, (sk + weight * hs, hs, count, st))
+    return None

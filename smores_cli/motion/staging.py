@@ -1,0 +1,85 @@
+"""Docking geometry of one assembly action: staging point, approach lane, helper lane (Sec. 5.3).
+
+All in m_tau's frame, metres.  For module m docking to parent p:
+
+* ``T`` is m's target centre, ``n`` the unit normal of p's face (from p to m);
+* the *staging point* is ``S = T + c n``, one cell out along the normal;
+* the module reaches S from a *staging node* G of the routing grid (a short
+  straight leg), turns to its target heading there (the pose adjustment of
+  Eq. 6, planned as its ideal outcome y' = theta' = 0) and approaches straight
+  along ``-n`` with the heading held, ``c`` metres at ``approach_speed``.
+
+When m docks with a LEFT/RIGHT face (Sec. 5.3.3) it cannot drive along
+``n``: it drives itself to S and turns there; a helper comes from its own
+staging node G_h to ``H = T + (w + 2c) n``, approaches to ``T + (w + c) n``
+(its TOP against m's outer face), docks, lifts m and pushes it the last cell
+home, undocks and backs off to H.  So the module's own wheels do the long
+travel and the helper only does the sideways push.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Lane", "helper_points", "lane_points"]
+
+
+@dataclass(frozen=True)
+class Lane:
+    """Where one action docks from (metres, m_tau's frame).
+
+    Attributes
+    ----------
+    module, to : ModuleId
+        The docking module and its parent.
+    target : ndarray (3,)
+        Target pose ``[x, y, theta]``.
+    normal : ndarray (2,)
+        Unit normal of the parent's face, pointing at the target.
+    staging : ndarray (2,)
+        S = T + c n.
+    node : int
+        Staging node G (routing-grid node number).
+    helper_node : int or None
+        The helper's staging node G_h (helped actions only).
+    """
+
+    module: object
+    to: object
+    target: np.ndarray
+    normal: np.ndarray
+    staging: np.ndarray
+    node: int
+    helper_node: int | None = None
+
+    def phases(self, grid, width: float, cell: float) -> list:
+        """Polylines swept by the action's phases, in order (metres).
+
+        The module's leg G -> S and its approach S -> T; with a helper also the
+        helper's leg G_h -> H, its approach and push H -> T + (w + c) n -> T + w n,
+        and its way back T + w n -> H -> G_h.
+        """
+        t = self.target[:2]
+        out = [np.array([grid.xy(self.node), self.staging]), np.array([self.staging, t])]
+        if self.helper_node is not None:
+            h, _, home = helper_points(t, self.normal, width, cell)
+            gh = grid.xy(self.helper_node)
+            out += [np.array([gh, h]), np.array([h, home]), np.array([home, h, gh])]
+        return out
+
+
+def helper_points(target: np.ndarray, normal: np.ndarray, width: float, cell: float) -> tuple:
+    """(H, P, home) of a helped action: where the helper stages, where it docks to the module, and where
+    it is when the module is home (T + (w + 2c) n, T + (w + c) n, T + w n; metres)."""
+    t = np.asarray(target[:2], dtype=float)
+    return t + (width + 2 * cell) * normal, t + (width + cell) * normal, t + width * normal
+
+
+def lane_points(target: np.ndarray, parent: np.ndarray, cell: float, width: float) -> tuple:
+    """(normal, S, H) of an action: the face normal, staging point and helper staging point."""
+    d = np.asarray(target[:2], dtype=float) - np.asarray(parent[:2], dtype=float)
+    n = d / np.linalg.norm(d)
+    t = np.asarray(target[:2], dtype=float)
+    return n, t + cell * n, helper_points(t, n, width, cell)[0]

@@ -1,0 +1,13 @@
+"""The independent plan checker (``smores check``).
+
+It sees only :mod:`smores_cli.core` (the model and geometry), never the
+router in :mod:`smores_cli.motion`: a plan is recomputed and checked from its
+own data, so a bug in the router cannot hide in the checker.
+"""
+
+from smores_cli._exports import lazy_exports
+
+_NAMES = {**dict.fromkeys(["KINDS", "Violation", "check_plan", "first_violation"], "checking"),
+          "closest_approach": "collisions"}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = lazy_exports(__name__, _NAMES)

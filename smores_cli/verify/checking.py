@@ -1,0 +1,534 @@
+"""An independent verifier of a routed plan: the safety contract of Sec. 5.2-5.3.
+
+:func:`check_plan` re-derives, from the plan alone, everything a routed plan
+promises, without calling any of the code that produced the routes (it uses
+only the data model, the geometry helpers, numpy and scipy):
+
+``route``
+    every module and helper has a route: rows ``[t, x, y, theta]`` (s, m, m,
+    rad), at least one, all finite, times strictly increasing from t = 0;
+    no route for an unknown id.
+``start``
+    each route starts at the entity's pose on the floor (Sec. 4.2).
+``end``
+    each module's route ends at its target pose f^{-1}(m) (Sec. 5.1);
+    helpers may park anywhere.
+``speed``, ``turn_rate``
+    no segment is faster than the differential-drive limits |v| and |omega|
+    of Eq. 4 (Sec. 5.3.1); a displacement in (next to) no time is a
+    *teleport*.
+``schedule``
+    exactly one :class:`~smores_cli.core.model.ScheduledAction` per assembly
+    action, with ``start <= approach <= docked``, the makespan equal to the
+    last ``docked``, and each module at its target when it is docked and
+    from then on.
+``order``
+    a module starts its approach only once the module it docks to is docked
+    (Sec. 5.2; the root is in place from the start); the root's LEFT/RIGHT
+    docks finish before any approach to its TOP/BOTTOM faces starts (the
+    root split of Algorithm 2, Sec. 5.2); in ``"paper"`` mode a group starts
+    only when the previous group is docked.
+``collision``
+    at every instant every two entities' centres are at least the module
+    width w apart (Sec. 4.2: d_ij >= w), up to ``tolerance``; a helper and
+    the module it carries (from the schedule's ``pickup`` to ``release``)
+    are one body and exempt from each other.
+
+Motion model.  A route is piecewise linear in (x, y, theta) between its rows;
+before its first row and after its last row the entity stands still.  Theta is
+read literally, so a segment turns by ``wrap_angle(theta_1 - theta_0)``.
+
+The collision test (exact, no time sampling) is :mod:`.collisions`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from smores_cli.core import SCHEDULES, Plan, id_key, wrap_angle
+
+from .collisions import clip_route, close_pairs, closest_approach, usable_route
+
+__all__ = [
+    "DOCK_TOLERANCE",
+    "KINDS",
+    "POSE_TOLERANCE",
+    "TELEPORT_SECONDS",
+    "Violation",
+    "check_plan",
+    "closest_approach",
+    "first_violation",
+]
+
+KINDS = ("route", "start", "end", "speed", "turn_rate", "schedule", "order", "collision")
+"""Violation kinds, in the order :func:`check_plan` reports them."""
+
+POSE_TOLERANCE = 1e-6
+"""Metres (and radians) within which a route must start/end at a pose and stay docked."""
+
+DOCK_TOLERANCE = 1e-3
+"""Metres within which a module must be at its target at its scheduled ``docked`` time."""
+
+TELEPORT_SECONDS = 1e-6
+"""A segment this short (s) or shorter that moves at all is a teleport (or an instant turn)."""
+
+_SPEED_SLACK = 1e-9  # relative slack on the speed and turn-rate limits
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken promise of a routed plan.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    message : str
+        One sentence naming the modules, times (s) and distances (m).
+    modules : tuple
+        Ids of the modules and helpers involved.
+    time : float or None
+        When it happens, seconds from the start of the plan, if it has a time.
+    """
+
+    kind: str
+    message: str
+    modules: tuple
+    time: float | None
+
+
+def check_plan(plan: Plan, tolerance: float = 1e-6) -> tuple:
+    """Check a routed plan against the safety contract of Sec. 5.2-5.3.
+
+    Parameters
+    ----------
+    plan : Plan
+        A plan whose :attr:`~smores_cli.core.model.Plan.choreography` holds the routes.
+    tolerance : float
+        Slack in metres (seconds for times): on t = 0, on the speed and turn
+        limits (metres or radians per segment), on the order of events, and
+        on the module width in the collision test.  Pose comparisons use
+        ``max(POSE_TOLERANCE, tolerance)``.
+
+    Returns
+    -------
+    tuple of Violation
+        Every violation found, ordered by kind as in :data:`KINDS` and, within
+        a kind, by time (untimed ones first); empty if the plan is valid.
+    """
+    if plan.choreography is None:
+        return (Violation("route", "the plan has no routes", (), None),)
+    ctx = _Context(plan, float(tolerance))
+    found = []
+    for check in (_check_routes, _check_start, _check_end, _check_kinematics, _check_schedule,
+                  _check_order, _check_collisions):
+        found += check(ctx)
+    rank = {k: i for i, k in enumerate(KINDS)}
+    indexed = sorted(enumerate(found), key=lambda iv: (rank[iv[1].kind], iv[1].time is not None,
+                                                       iv[1].time or 0.0, iv[0]))
+    return tuple(v for _, v in indexed)
+
+
+def first_violation(plan: Plan, tolerance: float = 1e-6) -> Violation | None:
+    """The first of :func:`check_plan`'s violations, or ``None`` for a valid plan."""
+    found = check_plan(plan, tolerance)
+    return found[0] if found else None
+
+
+# --------------------------------------------------------------------------- context
+
+
+class _Context:
+    """What every check needs: entities, labels, poses and the routes as arrays."""
+
+    def __init__(self, plan: Plan, tolerance: float):
+        a = plan.assignment
+        self.plan = plan
+        self.choreography = plan.choreography
+        self.kinematics = plan.choreography.kinematics
+        self.tol = tolerance
+        self.pose_tol = max(POSE_TOLERANCE, tolerance)
+        self.width = float(a.unfolding.topology.module_width)
+        self.root = a.root_module
+        modules, helpers = a.floor.modules, a.floor.helpers
+        self.modules = tuple(sorted(modules.ids, key=id_key))
+        self.helpers = tuple(sorted(helpers.ids, key=id_key))
+        self.ids = self.modules + self.helpers
+        self.initial = {m: modules.pose(m) for m in modules.ids} | {h: helpers.pose(h) for h in helpers.ids}
+        self.targets = {m: a.targets.pose(m) for m in a.targets.ids}
+        self.labels = {m: f"module {m}" for m in modules.ids} | {h: f"helper {h}" for h in helpers.ids}
+        self.actions = [(k, act) for k, g in enumerate(plan.groups) for act in g.actions]
+        self.shaped, self.finite, self.usable = _parse_routes(self.ids, self.choreography.routes)
+        self.scheduled = {}
+        for s in self.choreography.schedule:
+            self.scheduled.setdefault((s.module, s.to), []).append(s)
+
+    def label(self, e) -> str:
+        return self.labels.get(e, f"entity {e!r}")
+
+    def entry(self, action):
+        """The (first) scheduled entry of an action, or ``None``."""
+        got = self.scheduled.get((action.module, action.to))
+        return got[0] if got else None
+
+
+def _parse_routes(ids, routes) -> tuple:
+    """Routes of ``ids`` as float arrays: those shaped (k >= 1, 4), and which are finite and usable."""
+    shaped, finite, usable = {}, set(), set()
+    for e in ids:
+        try:
+            arr = np.asarray(routes[e], dtype=float) if e in routes else None
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] != 4:
+            continue
+        shaped[e] = arr
+        if np.isfinite(arr).all():
+            finite.add(e)
+            if usable_route(arr):
+                usable.add(e)
+    return shaped, finite, usable
+
+
+def _fmt_pose(p) -> str:
+    return f"({p[0]:.4f} m, {p[1]:.4f} m, {p[2]:.4f} rad)"
+
+
+def _fmt_time(value) -> str:
+    return f"{value:.6g}" if isinstance(value, (int, float)) else repr(value)
+
+
+def _pose_gap(p, q) -> tuple:
+    """Centre distance (m) and heading difference (rad, wrapped) between two poses."""
+    return float(math.hypot(p[0] - q[0], p[1] - q[1])), float(abs(wrap_angle(p[2] - q[2])))
+
+
+def _position_at(route: np.ndarray, t: float) -> np.ndarray:
+    """``[x, y]`` of a usable route at time t (s), standing still outside its rows."""
+    return np.array([np.interp(t, route[:, 0], route[:, 1]), np.interp(t, route[:, 0], route[:, 2])])
+
+
+# --------------------------------------------------------------------------- route, start, end
+
+
+def _check_routes(ctx: _Context) -> list:
+    """Every entity has a well-formed route starting at t = 0."""
+    out = []
+    routes = ctx.choreography.routes
+    known = set(ctx.ids)
+    for e in sorted((r for r in routes if r not in known), key=id_key):
+        out.append(Violation("route", f"there is a route for {e!r}, which is no module or helper on the floor",
+                             (e,), None))
+    for e in ctx.ids:
+        name = ctx.label(e)
+        if e not in routes:
+            out.append(Violation("route", f"{name} has no route", (e,), None))
+        elif e not in ctx.shaped:
+            shape = getattr(np.asarray(routes[e], dtype=object), "shape", None)
+            out.append(Violation("route", f"the route of {name} has shape {shape}, not (k, 4) rows "
+                                          "[t, x, y, theta] with k >= 1", (e,), None))
+        else:
+            out += _route_rows(ctx, e)
+    return out
+
+
+def _route_rows(ctx: _Context, e) -> list:
+    """Finite rows, strictly increasing times, first row at t = 0."""
+    arr, name = ctx.shaped[e], ctx.label(e)
+    bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+    if len(bad):
+        i = int(bad[0])
+        t = float(arr[i, 0]) if math.isfinite(arr[i, 0]) else None
+        return [Violation("route", f"row {i} of the route of {name} holds a non-finite number", (e,), t)]
+    out = []
+    back = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
+    if len(back):
+        i = int(back[0]) + 1
+        out.append(Violation("route", f"the route of {name} goes from t={arr[i - 1, 0]:.6g} s to "
+                                      f"t={arr[i, 0]:.6g} s at row {i}: times must strictly increase",
+                             (e,), float(arr[i, 0])))
+    t0 = float(arr[0, 0])
+    if abs(t0) > ctx.tol:
+        out.append(Violation("route", f"the route of {name} starts at t={t0:.6g} s, not at t=0 s", (e,), t0))
+    return out
+
+
+def _check_start(ctx: _Context) -> list:
+    """Each route's first row is the entity's pose on the floor (Sec. 4.2)."""
+    return _pose_rule(ctx, ctx.ids, ctx.initial, 0, "start", "starts at {got} but stands at {want} on the floor")
+
+
+def _check_end(ctx: _Context) -> list:
+    """Each module's last row is its target pose (Sec. 5.1); helpers park anywhere."""
+    return _pose_rule(ctx, ctx.modules, ctx.targets, -1, "end", "ends at {got}, not at its target {want}")
+
+
+def _pose_rule(ctx: _Context, ids, wanted: dict, row_index: int, kind: str, phrase: str) -> list:
+    """Row ``row_index`` of each route in ``ids`` must be the pose in ``wanted`` (within the pose tolerance)."""
+    out = []
+    for e in ids:
+        if e not in ctx.shaped or e not in wanted:
+            continue
+        row, want = ctx.shaped[e][row_index], wanted[e]
+        dist, turn = _pose_gap(row[1:], want)
+        if not (dist <= ctx.pose_tol and turn <= ctx.pose_tol):
+            said = phrase.format(got=_fmt_pose(row[1:]), want=_fmt_pose(want))
+            out.append(Violation(kind, f"{ctx.label(e)} {said} ({dist:.4g} m, {turn:.4g} rad off)",
+                                 (e,), float(row[0]) if math.isfinite(row[0]) else None))
+    return out
+
+
+# --------------------------------------------------------------------------- speed, turn rate
+
+
+def _check_kinematics(ctx: _Context) -> list:
+    """Segments within |v| <= speed and |omega| <= turn_rate (Eq. 4, Sec. 5.3.1)."""
+    out = []
+    k = ctx.kinematics
+    for e in ctx.ids:
+        if e not in ctx.finite or len(ctx.shaped[e]) < 2:
+            continue
+        arr = ctx.shaped[e]
+        dt = np.diff(arr[:, 0])
+        moved = np.hypot(np.diff(arr[:, 1]), np.diff(arr[:, 2]))
+        turned = np.abs(wrap_angle(np.diff(arr[:, 3])))
+        out += _limit(ctx, e, arr[:, 0], dt, moved, float(k.speed), "speed")
+        out += _limit(ctx, e, arr[:, 0], dt, turned, float(k.turn_rate), "turn_rate")
+    return out
+
+
+def _limit(ctx: _Context, e, t, dt, amount, limit, kind) -> list:
+    """Per entity: the first teleport (instant turn) and the first over-limit segment, with counts."""
+    name = ctx.label(e)
+    instant = (dt <= TELEPORT_SECONDS) & (amount > ctx.tol)
+    slow_enough = amount <= limit * np.maximum(dt, 0.0) * (1 + _SPEED_SLACK) + ctx.tol
+    over = (dt > TELEPORT_SECONDS) & ~slow_enough
+    unit, verb = ("m", "moves") if kind == "speed" else ("rad", "turns")
+    out = []
+    if instant.any():
+        idx = np.flatnonzero(instant)
+        i = int(idx[0])
+        what = "teleports" if kind == "speed" else "turns instantly by"
+        out.append(Violation(kind, f"{name} {what} {amount[i]:.4g} {unit} at t={t[i]:.6g} s (in {dt[i]:.3g} s)"
+                                   f"{_more(len(idx), 'such jump')}", (e,), float(t[i])))
+    if over.any():
+        idx = np.flatnonzero(over)
+        i = int(idx[0])
+        out.append(Violation(kind, f"{name} {verb} {amount[i]:.4g} {unit} in {dt[i]:.4g} s from t={t[i]:.6g} s "
+                                   f"({amount[i] / dt[i]:.4g} {unit}/s, limit {limit:g} {unit}/s)"
+                                   f"{_more(len(idx), 'segment')}", (e,), float(t[i])))
+    return out
+
+
+def _more(count: int, noun: str) -> str:
+    return f" (and {count - 1} more {noun}{'s' if count > 2 else ''})" if count > 1 else ""
+
+
+# --------------------------------------------------------------------------- schedule
+
+
+def _check_schedule(ctx: _Context) -> list:
+    """One entry per action, ordered times, the makespan, docked modules at their targets."""
+    ch = ctx.choreography
+    out = []
+    if ch.mode not in SCHEDULES:
+        out.append(Violation("schedule", f"the choreography mode {ch.mode!r} is neither 'paper' nor 'pipelined'",
+                             (), None))
+    wanted = {(a.module, a.to): a for _, a in ctx.actions}
+    for _, a in ctx.actions:
+        got = ctx.scheduled.get((a.module, a.to), [])
+        if len(got) != 1:
+            what = "is not scheduled" if not got else f"is scheduled {len(got)} times"
+            out.append(Violation("schedule", f"the action ({a.module}, {a.face.value}, {a.to}, {a.to_face.value}) "
+                                             f"{what}", (a.module, a.to), None))
+    for s in ch.schedule:
+        action = wanted.get((s.module, s.to))
+        if action is None:
+            out.append(Violation("schedule", f"the schedule docks module {s.module} to module {s.to}, "
+                                             "which is no action of the plan", (s.module, s.to), None))
+        out += _entry_times(ctx, s, action)
+    out += _makespan(ctx)
+    return out
+
+
+def _entry_times(ctx: _Context, s, action) -> list:
+    """``start <= approach <= docked``, the helper, and the module at its target from ``docked`` on."""
+    pair, tol = (s.module, s.to), ctx.tol
+    times = (s.start, s.approach, s.docked)
+    if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in times):
+        return [Violation("schedule", f"module {s.module} docking to module {s.to} has non-finite times "
+                                      f"{times}", pair, None)]
+    out = []
+    if s.start < -tol or s.start > s.approach + tol or s.approach > s.docked + tol:
+        out.append(Violation("schedule", f"module {s.module} docking to module {s.to} starts at t={s.start:.3f} s, "
+                                         f"approaches at t={s.approach:.3f} s and is docked at t={s.docked:.3f} s: "
+                                         "expected 0 <= start <= approach <= docked", pair, float(s.start)))
+    if action is not None and s.helper != action.helper:
+        out.append(Violation("schedule", f"module {s.module} docking to module {s.to} is scheduled with helper "
+                                         f"{s.helper} but the plan assigns helper {action.helper}",
+                             pair, float(s.start)))
+    if s.module in ctx.usable and s.module in ctx.targets:
+        out += _stays_docked(ctx, s)
+    return out
+
+
+def _stays_docked(ctx: _Context, s) -> list:
+    """At ``docked`` the module is at its target (1 mm) and every later row is on it."""
+    route, target = ctx.shaped[s.module], ctx.targets[s.module][:2]
+    name = ctx.label(s.module)
+    gap = float(np.linalg.norm(_position_at(route, s.docked) - target))
+    if gap > DOCK_TOLERANCE:
+        return [Violation("schedule", f"{name} is {gap:.4f} m from its target at t={s.docked:.3f} s, when it is "
+                                      f"scheduled to be docked to module {s.to}", (s.module, s.to), float(s.docked))]
+    later = route[route[:, 0] > s.docked]
+    off = np.hypot(later[:, 1] - target[0], later[:, 2] - target[1])
+    bad = np.flatnonzero(off > ctx.pose_tol)
+    if len(bad):
+        i = int(bad[0])
+        return [Violation("schedule", f"{name} leaves its target after docking at t={s.docked:.3f} s: at "
+                                      f"t={later[i, 0]:.3f} s it is {off[i]:.4g} m away", (s.module, s.to),
+                          float(later[i, 0]))]
+    return []
+
+
+def _makespan(ctx: _Context) -> list:
+    """The makespan is the last ``docked`` time (0 without actions)."""
+    ch = ctx.choreography
+    docked = [s.docked for s in ch.schedule if isinstance(s.docked, (int, float)) and math.isfinite(s.docked)]
+    expected = max(docked) if docked else 0.0
+    if not (isinstance(ch.makespan, (int, float)) and abs(ch.makespan - expected) <= max(POSE_TOLERANCE, ctx.tol)):
+        return [Violation("schedule", f"the makespan is {_fmt_time(ch.makespan)} s but the last module is docked at "
+                                      f"t={expected:.6g} s", (), None)]
+    return []
+
+
+# --------------------------------------------------------------------------- order
+
+
+def _check_order(ctx: _Context) -> list:
+    """Parents before children, the root split, and group barriers in paper mode (Sec. 5.2)."""
+    return _parents_first(ctx) + _root_split(ctx) + _group_barriers(ctx)
+
+
+def _parents_first(ctx: _Context) -> list:
+    """A module approaches only after the module it docks to is docked (the root is always in place)."""
+    docked = {}
+    for _, a in ctx.actions:
+        s = ctx.entry(a)
+        if s is not None:
+            docked.setdefault(a.module, s.docked)
+    out = []
+    for _, a in ctx.actions:
+        s = ctx.entry(a)
+        if s is None or a.to == ctx.root or a.to not in docked:
+            continue
+        if s.approach < docked[a.to] - ctx.tol:
+            out.append(Violation("order", f"module {a.module} starts its approach to module {a.to} at "
+                                          f"t={s.approach:.3f} s, before module {a.to} is docked at "
+                                          f"t={docked[a.to]:.3f} s (Sec. 5.2: a module docks only after its "
+                                          "parent is in place)", (a.module, a.to), float(s.approach)))
+    return out
+
+
+def _root_split(ctx: _Context) -> list:
+    """The root's LEFT/RIGHT docks end before any approach to its TOP/BOTTOM faces (Algorithm 2)."""
+    sides, ends = [], []
+    for _, a in ctx.actions:
+        s = ctx.entry(a)
+        if s is not None and a.to == ctx.root:
+            (sides if a.to_face.is_side else ends).append((a, s))
+    if not sides or not ends:
+        return []
+    last_a, last_s = max(sides, key=lambda p: p[1].docked)
+    out = []
+    for a, s in ends:
+        if s.approach < last_s.docked - ctx.tol:
+            out.append(Violation("order", f"module {a.module} starts its approach to the {a.to_face.value} face of "
+                                          f"the root module {ctx.root} at t={s.approach:.3f} s, before module "
+                                          f"{last_a.module} is docked to its {last_a.to_face.value} face at "
+                                          f"t={last_s.docked:.3f} s (Sec. 5.2: the root's LEFT/RIGHT faces first)",
+                                 (a.module, last_a.module, ctx.root), float(s.approach)))
+    return out
+
+
+def _group_barriers(ctx: _Context) -> list:
+    """In ``"paper"`` mode every action of group k + 1 starts after all of group k is docked."""
+    if ctx.choreography.mode != "paper":
+        return []
+    out = []
+    previous = None  # (group number, last docked, module docked last)
+    for k, g in enumerate(ctx.plan.groups):
+        entries = [(a, ctx.entry(a)) for a in g.actions]
+        entries = [(a, s) for a, s in entries if s is not None]
+        if previous is not None:
+            number, done, who = previous
+            for a, s in entries:
+                if s.start < done - ctx.tol:
+                    out.append(Violation("order", f"module {a.module} of group {k + 1} starts at t={s.start:.3f} s, "
+                                                  f"before group {number} is docked at t={done:.3f} s (module {who}; "
+                                                  "paper mode runs groups one after another, Algorithm 2)",
+                                         (a.module, who), float(s.start)))
+        if entries:
+            a, s = max(entries, key=lambda p: p[1].docked)
+            previous = (k + 1, s.docked, a.module)
+    return out
+
+
+# --------------------------------------------------------------------------- collision
+
+
+def _check_collisions(ctx: _Context) -> list:
+    """Every pair of centres at least w - tolerance apart at every instant (Sec. 4.2)."""
+    ids = [e for e in ctx.ids if e in ctx.usable]
+    w, tol = ctx.width, ctx.tol
+    limit = w - tol
+    if len(ids) < 2 or not limit > 0:
+        return []
+    hits = close_pairs([ctx.shaped[e] for e in ids], limit, w + tol, float(ctx.kinematics.speed), w)
+    carried = _carried(ctx)
+    out = []
+    for (i, j), (onset, dist, when) in hits.items():
+        a, b = ids[i], ids[j]
+        spans = carried.get(frozenset((a, b)))
+        if spans:
+            hit = _outside(ctx.shaped[a], ctx.shaped[b], spans, limit)
+            if hit is None:
+                continue
+            onset, dist, when = hit
+        out.append(Violation("collision", f"{ctx.label(a)} and {ctx.label(b)} come closer than the module width "
+                                          f"{w:g} m from t={onset:.3f} s, down to {dist:.4f} m at t={when:.3f} s",
+                             (a, b), float(onset)))
+    return out
+
+
+def _carried(ctx: _Context) -> dict:
+    """``{module, helper} -> [(pickup, release)]``: while a helper carries a module the two are one body
+    (docked, Sec. 5.3.3), exempt from the distance rule."""
+    spans = {}
+    for s in ctx.choreography.schedule:
+        if s.helper is not None and s.pickup is not None and s.release is not None:
+            spans.setdefault(frozenset((s.module, s.helper)), []).append((float(s.pickup), float(s.release)))
+    return spans
+
+
+def _outside(ra: np.ndarray, rb: np.ndarray, spans, limit: float):
+    """Least distance of two routes outside the carried ``spans``: (onset, distance, time) if below ``limit``."""
+    lo = min(ra[0, 0], rb[0, 0]) - 1.0
+    hi = max(ra[-1, 0], rb[-1, 0]) + 1.0
+    cuts, t = [], lo
+    for p, r in sorted(spans):
+        cuts.append((t, p))
+        t = max(t, r)
+    cuts.append((t, hi))
+    for t0, t1 in cuts:
+        if t1 - t0 <= 1e-9:
+            continue
+        dist, when = closest_approach(clip_route(ra, t0, t1), clip_route(rb, t0, t1))
+        if dist < limit:
+            return when, dist, when
+    return None
+
+
