@@ -162,7 +162,7 @@ def test_the_walker_to_arm_reconfiguration_routes_and_simulates(tmp_path):
     from smores_cli.io.runlog import read_run
 
     from .test_cli import EXAMPLES
-    from .test_simulation import _assert_on_targets
+    from .test_simulate import _assert_on_targets
 
     folder = EXAMPLES / "reconfigure-walker-to-arm"
     (tmp_path / "p.yaml").write_text("modules:\n  3: {x: 0.2, y: -0.1, theta: 0.3}\n")

@@ -11,8 +11,6 @@ errors exit 2 (click's default).  The commands live in one module per group:
 
 from __future__ import annotations
 
-import sys
-
 import click
 
 from smores_cli import __version__
@@ -36,6 +34,3 @@ def main():
 for _module in (planning_commands, execution_commands, experiment_commands):
     for _name in _module.__all__:
         main.add_command(getattr(_module, _name))
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -35,13 +35,11 @@ is mostly many short pieces (kept = modules covered - pieces), and a large
 overlap destroys many other candidates, so the greedy also runs with that
 damage weighed in (:data:`GREEDY_DAMPINGS`, :func:`_overlap_pairs`), and the
 best of the runs is kept.  Each run is followed by a local search that forces
-pieces of anchored overlaps into f (:class:`_LocalSearch`).  Measured on 10
-random pairs per size (``bench/bench_mapping.py``) the best of the four
-runs keeps 2-7 % fewer connections than the optimum on average at 20-100
-modules (at most 12.5 %, one connection in eight); in a trial on 18 other
-pairs of 40-100 modules the most-connections rule alone was 12 % short.  Everything is
-array-based or linear in the product graph, about (n - 1)^2 / 8 edges for
-random trees: 1000 modules take about 0.6 s.
+pieces of anchored overlaps into f (:class:`_LocalSearch`).  How many
+connections the best of the runs keeps against the optimum, and how long it
+takes, is measured by ``bench/bench_mapping.py`` (``docs/performance.md``).
+Everything is array-based or linear in the product graph, about
+(n - 1)^2 / 8 edges for random trees.
 
 Exact method (:func:`exact_mapping`).  A 0-1 program solved by HiGHS through
 ``scipy.optimize.milp``: binary x per node, y per edge,
@@ -87,9 +85,9 @@ __all__ = [
 EXACT_LIMIT = 70
 """Largest module count :func:`best_mapping` solves exactly.
 
-Measured with ``bench/bench_mapping.py`` on this 2-core machine: at 70 modules
-30 of 30 random pairs were proven optimal within 2 s (median 0.8 s, max 1.9 s);
-at 80 only half of them (median 2.1 s, max 4.5 s).
+Chosen with ``bench/bench_mapping.py`` (``docs/performance.md``): about the
+largest size at which every random pair measured was proven optimal within
+a couple of seconds on a 2-core machine.
 """
 
 
