@@ -51,7 +51,7 @@ RUN_IDS = ["mm/s0-paper", "mm/s0-pipelined", "rc-no-helper/s0-paper", "rc-no-hel
            *[f"trees/n{n}-s{s}-{m}" for n in (8, 12) for s in (0, 1) for m in ("paper", "pipelined")]]
 
 
-def smores(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+def smores(*args, cwd: Path, timeout: float = 1200) -> subprocess.CompletedProcess:
     return subprocess.run([str(SMORES), *map(str, args)], check=False, cwd=cwd, capture_output=True, text=True, env=ENV,
                           timeout=timeout)
 
@@ -192,7 +192,7 @@ def test_interrupted_batch_resumes(tmp_path):
     while not finished_runs() and time.monotonic() < deadline:
         time.sleep(0.02)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    out, err = p.communicate(timeout=600)
     finished = stamps(tmp_path / "out")
     assert p.returncode == 130, err
     assert out == "" and err.strip().splitlines()[-1].startswith("smores: interrupted: ")

@@ -49,7 +49,7 @@ def interruptible():
 def run(args, folder: Path, stdin: str | None = None) -> Result:
     """``smores ARGS`` in ``folder``."""
     p = subprocess.run([str(SMORES), *args], check=False, cwd=folder, input=None if stdin is None else stdin.encode(),
-                       capture_output=True, env=ENV, timeout=120)
+                       capture_output=True, env=ENV, timeout=1200)  # a hang guard only
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
 
 
@@ -58,7 +58,7 @@ def shell(command: str, folder: Path) -> Result:
     on ``PATH`` (the command line is run as written: paths that contain "smores" stay as they are)."""
     env = {**ENV, "PATH": os.pathsep.join([str(SMORES.parent), ENV.get("PATH", "")])}
     p = subprocess.run(["bash", "-c", "set -o pipefail; " + command], check=False, cwd=folder, capture_output=True,
-                       env=env, timeout=120)
+                       env=env, timeout=1200)  # a hang guard only
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
 
 

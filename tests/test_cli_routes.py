@@ -71,7 +71,15 @@ def _child_first(doc):
     child["start"] = min(child["start"], child["approach"])
 
 
-@pytest.mark.parametrize("edit,kind", [(_teleport, "speed"), (_collide, "collision"), (_child_first, "order")])
+def _overlap_start(doc):
+    """Module 1 starts 9 cm from the root (module 2) turned by 45 degrees: the two squares intersect by 6.6 mm."""
+    pose = next(m for m in doc["initial"]["modules"] if m["id"] == 1)
+    pose.update(x=0.09, y=0.0, theta=0.7854)
+    doc["routes"]["1"][0][1:] = [0.09, 0.0, 0.7854]
+
+
+@pytest.mark.parametrize("edit,kind", [(_teleport, "speed"), (_collide, "collision"), (_child_first, "order"),
+                                       (_overlap_start, "start")])
 def test_check_rejects_broken_plans(routed_rc_car, edit, kind):
     r = _broken(routed_rc_car, f"broken-{kind}.json", edit)
     assert r.rc == 1
@@ -81,6 +89,8 @@ def test_check_rejects_broken_plans(routed_rc_car, edit, kind):
     assert report["ok"] is False and kind in {v["kind"] for v in report["violations"]}
     if kind == "speed":
         assert any("teleport" in v["message"] for v in report["violations"])
+    if kind == "start":
+        assert any("module 1 and module 2 overlap by 6.6 mm" in v["message"] for v in report["violations"])
 
 
 def test_check_needs_routes(tmp_path):

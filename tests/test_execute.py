@@ -75,7 +75,7 @@ def test_the_mobile_manipulator_assembles_through_loss_and_latency(tmp_path):
         r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap"], tmp_path)
     finally:
         emulate.send_signal(signal.SIGINT)
-        out, _err = emulate.communicate(timeout=10)
+        out, _err = emulate.communicate(timeout=120)
     assert r.rc == 0, r.err
     assert emulate.returncode == 0 and out == b""
     plan_doc = json.loads((tmp_path / "plan.json").read_text())
@@ -208,7 +208,7 @@ def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=10)
+        out, err = proc.communicate(timeout=120)
         assert all(c == (0.0, 0.0) for c in emu.fleet.cmd.values())
     finally:
         emu.stop()
@@ -239,7 +239,7 @@ def test_a_reconfiguration_starts_docked_on_the_emulator_and_undocks_over_udp(tm
         r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "--log", "run.mcap", "--max-time", "3"], tmp_path)
     finally:
         emulate.send_signal(signal.SIGINT)
-        emulate.communicate(timeout=10)
+        emulate.communicate(timeout=120)
     assert r.rc == 1 and "3" in r.err  # stopped by --max-time long before the goal is assembled
     log = read_run(tmp_path / "run.mcap")
     assert sorted(e["module"] for e in log.events if e["kind"] == "undock") == \

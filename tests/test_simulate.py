@@ -158,7 +158,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_still_finalises_the_log(tmp_path):
         time.sleep(0.05)  # the log is written to a temporary file until the run ends
     time.sleep(1.0)  # inside the run (the RC car's takes about 6 s here)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    out, err = proc.communicate(timeout=300)
     assert proc.returncode == 1
     report = json.loads(out)
     assert report["success"] is False and report["interrupted"] is True

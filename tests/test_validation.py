@@ -118,13 +118,24 @@ def test_cubes_w_apart_at_other_headings_overlap():
     assert (a, b) == (0, "H")
 
 
-def test_plan_warns_of_overlapping_start_poses_and_still_plans(tmp_path):
+def test_overlapping_start_squares_are_refused_naming_both_modules_and_the_line(tmp_path):
+    """Centres 9 cm apart at headings 45 degrees apart: the squares intersect by 6.6 mm (more than mocap noise)."""
     from .test_cli import run
 
     (tmp_path / "t.yaml").write_text("modules: [0, 1]\nconnections:\n  - {a: 1, face_a: BOTTOM, b: 0, face_b: TOP}\n")
     (tmp_path / "p.yaml").write_text("modules:\n  0: {x: 0.0, y: 0.0, theta: 0.0}\n"
                                      "  1: {x: 0.09, y: 0.0, theta: 0.7854}\n")
-    r = run(["plan", "t.yaml", "p.yaml", "--no-routes", "-o", "plan.json"], tmp_path)
-    assert r.rc == 0 and (tmp_path / "plan.json").exists()
-    lines = [ln for ln in r.err.splitlines() if "overlap" in ln]
-    assert len(lines) == 1 and lines[0].startswith("smores: warning: p.yaml:3: modules.1: 0 and 1 overlap by 6.6 mm")
+    for command in (["plan", "t.yaml", "p.yaml", "-o", "plan.json"], ["validate", "t.yaml", "--poses", "p.yaml"]):
+        r = run(command, tmp_path)
+        assert r.rc == 1 and not (tmp_path / "plan.json").exists()
+        assert r.err.startswith("smores: error: p.yaml:3: modules.1: 0 and 1 overlap by 6.6 mm at their start poses")
+        assert len(r.err.splitlines()) == 1 and "Traceback" not in r.err
+
+
+def test_squares_that_touch_or_overlap_within_the_noise_are_accepted():
+    w = 0.08
+    t = Topology("pair", w, (0, 1), (Connection(1, Face.BOTTOM, 0, Face.TOP),))
+    check_floor(_poses([[0, 0, 0], [0.08, 0, 0]]), t)  # side by side
+    check_floor(_poses([[0, 0, 0], [0.08, 0, 0.02]]), t)  # 0.8 mm
+    with pytest.raises(InputError, match="overlap by"):
+        check_floor(_poses([[0, 0, 0], [0.09, 0, math.pi / 4]]), t)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError, overlapping
+from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError
 from smores_cli.io import dumps, write_text
 
 __all__ = [
@@ -28,7 +28,6 @@ __all__ = [
     "routing_options",
     "spanning_option",
     "warn_dropped",
-    "warn_overlaps",
 ]
 
 
@@ -68,18 +67,6 @@ def emit_text(text: str, output):
         if culprit is not None and not Path(culprit).name.startswith(f".{Path(output).name}."):  # not our temp file
             detail += f": {culprit}"
         raise InputError(f"cannot write: {detail}", file=output, expected="a writable file path") from None
-
-
-def warn_overlaps(floor, width, src):
-    """One warning line per pair of cubes that intersect at their start poses (a likely typo in POSES)."""
-    helpers = set(floor.helpers.ids)
-    for a, b, depth in overlapping(floor, width):
-        field = f"{'helpers' if b in helpers else 'modules'}.{b}"
-        line = src.line_of(field)
-        where = f"{src.file}:{line}" if line else src.file
-        click.echo(f"smores: warning: {where}: {field}: {a!r} and {b!r} overlap by {depth * 1000:.1f} mm at their "
-                   f"start poses (cubes of side {width} m at these headings need their centres farther apart)",
-                   err=True)
 
 
 def warn_dropped(topology):

@@ -27,7 +27,6 @@ from .common import (
     routing_options,
     spanning_option,
     warn_dropped,
-    warn_overlaps,
 )
 
 __all__ = ["assign", "check", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold", "validate"]
@@ -47,7 +46,6 @@ def validate(topology, poses, spanning_tree, output):
     else:
         floor, psrc = load_poses(poses)
         unfolding = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc}).assignment.unfolding
-        warn_overlaps(floor, unfolding.topology.module_width, psrc)
     warn_dropped(unfolding.topology)
     emit(docs.validation_document(unfolding, floor), output)
 
@@ -154,7 +152,6 @@ def plan(topology, poses, spanning_tree, routing, output):
     top, tsrc = load_topology(topology)
     floor, psrc = load_poses(poses)
     result = call_core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc}, **routing)
-    warn_overlaps(floor, top.module_width, psrc)
     warn_dropped(result.assignment.unfolding.topology)
     emit(docs.plan_document(result), output)
 

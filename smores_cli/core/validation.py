@@ -30,7 +30,7 @@ from .geometry import Face
 from .model import Floor, Topology, Unfolding
 from .unfolding import unfold
 
-__all__ = ["check_floor", "check_structure", "overlapping", "validate"]
+__all__ = ["OVERLAP_TOLERANCE", "check_floor", "check_structure", "overlapping", "validate"]
 
 
 def _topology_error(message, **kw):
@@ -143,8 +143,10 @@ def check_floor(floor: Floor, topology: Topology) -> None:
 
     One pose per target module (physical ids are their own namespace, only the
     counts must match), finite numbers, helper ids distinct from module ids,
-    and every pair of centres (modules and helpers) at least ``module_width``
-    apart ("d_ij greater than w").
+    every pair of centres (modules and helpers) at least ``module_width``
+    apart ("d_ij greater than w"), and no two start squares intersecting by
+    more than :data:`OVERLAP_TOLERANCE` (:func:`overlapping`: two squares at
+    different headings overlap at centre distances up to w sqrt(2)).
 
     Raises
     ------
@@ -182,13 +184,22 @@ def check_floor(floor: Floor, topology: Topology) -> None:
         (_, a), (gb, b) = ids[i], ids[j]
         raise _poses_error(f"{a!r} and {b!r} stand {dist[order[0]]:.4f} m apart, closer than the module width {w} m",
                          field=f"{gb}.{b}", expected=f"centres at least {w} m apart")
+    helpers = set(floor.helpers.ids)
+    for a, b, depth in overlapping(floor, w)[:1]:
+        raise _poses_error(f"{a!r} and {b!r} overlap by {depth * 1000:.1f} mm at their start poses, as squares of "
+                           f"side {w} m at these headings", field=f"{'helpers' if b in helpers else 'modules'}.{b}",
+                           expected=f"start squares that intersect by at most {OVERLAP_TOLERANCE * 1000:g} mm")
 
 
-def overlapping(floor: Floor, width: float, tolerance: float = 1e-3) -> list:
+OVERLAP_TOLERANCE = 1e-3
+"""Metres two start squares may intersect by: touching modules seen through motion-capture noise."""
+
+
+def overlapping(floor: Floor, width: float, tolerance: float = OVERLAP_TOLERANCE) -> list:
     """Pairs of modules (and helpers) whose cubes intersect at their floor poses.
 
-    :func:`check_floor` only asks centres to be ``w`` apart (Sec. 4.2), which
-    two cubes at different headings may be and still overlap (they need up to
+    Centres ``w`` apart (Sec. 4.2) are not enough: two cubes at different
+    headings may be that far apart and still overlap (they need up to
     ``w sqrt(2)``).  Each pair closer than that is tested exactly as two
     squares of side ``w`` (separating axis theorem); an overlap deeper than
     ``tolerance`` (m; 1 mm by default, so that touching modules seen through

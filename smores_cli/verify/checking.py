@@ -9,7 +9,9 @@ only the data model, the geometry helpers, numpy and scipy):
     rad), at least one, all finite, times strictly increasing from t = 0;
     no route for an unknown id.
 ``start``
-    each route starts at the entity's pose on the floor (Sec. 4.2).
+    each route starts at the entity's pose on the floor (Sec. 4.2), and no
+    two start squares (side w, at their headings) intersect by more than
+    1 mm.
 ``end``
     each module's route ends at its target pose f^{-1}(m) (Sec. 5.1);
     helpers may park anywhere.
@@ -48,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smores_cli.core import SCHEDULES, Plan, id_key, wrap_angle
+from smores_cli.core import SCHEDULES, Plan, id_key, overlapping, wrap_angle
 
 from .collisions import clip_route, close_pairs, closest_approach, usable_route
 
@@ -153,6 +155,7 @@ class _Context:
         self.pose_tol = max(POSE_TOLERANCE, tolerance)
         self.width = float(a.unfolding.topology.module_width)
         self.root = a.root_module
+        self.floor = a.floor
         modules, helpers = a.floor.modules, a.floor.helpers
         self.modules = tuple(sorted(modules.ids, key=id_key))
         self.helpers = tuple(sorted(helpers.ids, key=id_key))
@@ -257,8 +260,12 @@ def _route_rows(ctx: _Context, e) -> list:
 
 
 def _check_start(ctx: _Context) -> list:
-    """Each route's first row is the entity's pose on the floor (Sec. 4.2)."""
-    return _pose_rule(ctx, ctx.ids, ctx.initial, 0, "start", "starts at {got} but stands at {want} on the floor")
+    """Each route's first row is the entity's pose on the floor (Sec. 4.2); no two start squares intersect."""
+    out = _pose_rule(ctx, ctx.ids, ctx.initial, 0, "start", "starts at {got} but stands at {want} on the floor")
+    for a, b, depth in overlapping(ctx.floor, ctx.width):
+        out.append(Violation("start", f"{ctx.label(a)} and {ctx.label(b)} overlap by {depth * 1000:.1f} mm at their "
+                                      f"start poses (squares of side {ctx.width:g} m)", (a, b), 0.0))
+    return out
 
 
 def _check_end(ctx: _Context) -> list:
