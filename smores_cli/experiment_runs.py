@@ -30,7 +30,7 @@ from smores_cli.experiments import (
     run_log,
 )
 from smores_cli.io import documents as docs
-from smores_cli.io import dumps, load_poses, load_topology, poses_yaml, topology_yaml
+from smores_cli.io import dumps, load_poses, load_topology, locate_error, poses_yaml, topology_yaml
 from smores_cli.planning import plan as plan_core
 
 __all__ = ["execute_run"]
@@ -125,8 +125,7 @@ def execute_run(spec: RunSpec) -> dict:
                 plan = plan_core(topology, floor, False, routes=spec.routes,
                                  schedule=spec.mode if spec.routes else "pipelined", kinematics=spec.kinematics)
             except SmoresError as err:
-                src = sources.get(err.subject)
-                raise (src.locate(err) if src is not None and err.file is None else err) from None
+                raise locate_error(err, sources) from None
             measured["planning_time"] = time.perf_counter() - t0
             doc = docs.plan_document(plan)
             files["plan.json"] = dumps(doc)

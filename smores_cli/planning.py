@@ -47,10 +47,9 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
     PlanningError
         If no schedule is found, or (a bug) the routes fail the safety check.
     """
+    # routing imports are kept off the plain planning path
     from smores_cli.motion import choreograph
-    from smores_cli.verify import (
-        first_violation,  # routing imports are kept off the plain planning path
-    )
+    from smores_cli.verify import first_violation
 
     routed = choreograph(sequenced, kinematics, schedule, progress)
     violation = first_violation(routed)

@@ -147,9 +147,7 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     undock = tuple(Undock(c.a, c.face_a, c.b, c.face_b) for c in u_i.topology.connections if c not in kept_set)
     plan = Plan(assignment=assignment, groups=groups)
     if routes:
-        from smores_cli.planning import (
-            route_plan,  # routing imports are kept off the plain path
-        )
+        from smores_cli.planning import route_plan  # routing imports are kept off the plain path
 
         plan = route_plan(plan, schedule, kinematics, progress)
     return Reconfiguration(initial=u_i.topology, mapping=m, undock=undock, plan=plan)

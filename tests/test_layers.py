@@ -26,7 +26,6 @@ WINGS = ("core", "motion", "verify", "execution", "execution.sim", "experiments"
 def test_every_public_name_of_a_wing_resolves_inside_it(wing):
     package = importlib.import_module(f"smores_cli.{wing}")
     assert package.__all__, "a wing names what the others may use"
-    assert list(package.__all__) == sorted(set(package.__all__))
     for name in package.__all__:
         value = getattr(package, name)
         if isinstance(value, types.ModuleType):

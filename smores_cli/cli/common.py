@@ -15,7 +15,7 @@ from pathlib import Path
 import click
 
 from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError
-from smores_cli.io import dumps, write_text
+from smores_cli.io import dumps, locate_error, write_text
 
 __all__ = [
     "Progress",
@@ -47,8 +47,7 @@ def call_core(fn, *args, sources: dict, **kwargs):
     try:
         return fn(*args, **kwargs)
     except SmoresError as err:
-        src = sources.get(err.subject) or (next(iter(sources.values())) if len(sources) == 1 else None)
-        raise (src.locate(err) if src is not None and err.file is None else err) from None
+        raise locate_error(err, sources) from None
 
 
 def emit(doc: dict, output):

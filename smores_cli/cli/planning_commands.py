@@ -39,13 +39,13 @@ __all__ = ["assign", "check", "plan", "reconfigure", "root", "route", "sequence"
 @output_option
 def validate(topology, poses, spanning_tree, output):
     """Check a topology (tree, faces, Definition 1) and optionally a poses file."""
-    top, src = load_topology(topology)
     if poses is None:
-        unfolding = call_core(validate_core, top, spanning_tree, sources={"topology": src})
-        floor = None
-    else:
-        floor, psrc = load_poses(poses)
-        unfolding = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc}).assignment.unfolding
+        emit(docs.validation_document(_validated(topology, spanning_tree), None), output)
+        return
+    top, src = load_topology(topology)
+    floor, psrc = load_poses(poses)
+    planned = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc})
+    unfolding = planned.assignment.unfolding
     warn_dropped(unfolding.topology)
     emit(docs.validation_document(unfolding, floor), output)
 
@@ -60,6 +60,7 @@ def root(topology, spanning_tree, output):
 
 
 def _validated(topology, spanning_tree):
+    """Load and validate a topology file (Definition 1); warn of the connections ``--spanning-tree`` dropped."""
     top, src = load_topology(topology)
     unfolding = call_core(validate_core, top, spanning_tree, sources={"topology": src})
     warn_dropped(unfolding.topology)
@@ -99,7 +100,7 @@ def sequence(assigned, routing, output):
     result = call_core(sequence_plan, assignment, sources={"topology": src, "poses": src})
     if routing["routes"]:
         result = call_core(route_plan, result, routing["schedule"], routing["kinematics"], routing["progress"],
-                       sources={"topology": src})
+                           sources={"topology": src})
     emit(docs.plan_document(result), output)
 
 
@@ -114,9 +115,9 @@ def route(document, routing, output):
         sequenced = call_core(docs.read_plan, doc, sources={"topology": src})
     else:
         sequenced = call_core(sequence_plan, call_core(docs.read_assignment, doc, sources={"topology": src}),
-                          sources={"topology": src, "poses": src})
+                              sources={"topology": src, "poses": src})
     sequenced = call_core(route_plan, sequenced, routing["schedule"], routing["kinematics"], routing["progress"],
-                      sources={"topology": src})
+                          sources={"topology": src})
     emit(docs.plan_document(sequenced), output)
 
 

@@ -9,11 +9,12 @@
    assignment problem solved exactly (Kuhn-Munkres in the paper).
 
 Solver.  ``scipy.optimize.linear_sum_assignment`` (shortest augmenting paths)
-is exact but O(n^3) on these geometric costs: measured here 0.35 s at 1000
-modules and 48 s at 5000.  Above :data:`NETWORK_SIMPLEX_ABOVE` modules we use
-the exact network simplex of POT (``ot.emd``, Bonneel et al. 2011) on the same
-dense cost matrix with unit supplies, whose optimal basic solution is a
-permutation: 5.4 s at 5000.  Both are exact; on ties each is deterministic.
+is exact but O(n^3) on these geometric costs.  Above
+:data:`NETWORK_SIMPLEX_ABOVE` modules we use the exact network simplex of POT
+(``ot.emd``, Bonneel et al. 2011) on the same dense cost matrix with unit
+supplies, whose optimal basic solution is a permutation, and which scales far
+better (``bench/bench_solvers.py``, ``docs/performance.md``).  Both are exact;
+on ties each is deterministic.
 """
 
 from __future__ import annotations

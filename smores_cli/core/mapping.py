@@ -520,7 +520,7 @@ def _greedy(initial: Topology, goal: Topology, prod: _Product) -> dict:
 
 
 def greedy_mapping(initial: Topology, goal: Topology) -> Mapping:
-    """The anchored-overlap heuristic (module docstring): deterministic, about 0.6 s at 1000 modules.
+    """The anchored-overlap heuristic (module docstring): deterministic (timed by ``bench/bench_mapping.py``).
 
     The greedy runs once per rule of :data:`GREEDY_DAMPINGS`, each followed by
     the local search; the first run keeping the most connections wins.

@@ -20,7 +20,7 @@ _NAMES = {
     **dict.fromkeys(["dumps", "write_text"], "output"),
     **dict.fromkeys(["topology_yaml", "poses_yaml"], "instances"),
     "summary_text": "summary",
-    "parse_yaml": "yaml_source",
+    "parse_yaml": "yaml_source", "locate_error": "yaml_source",
     "read_initial_connections": "documents",
     **dict.fromkeys(["RunLog", "Run", "read_run"], "runlog"),
     "RESULT_KINDS": "plots", "plot_run": "plots", "plot_results": "result_plots",

@@ -8,7 +8,7 @@ import yaml
 
 from smores_cli.core import InputError
 
-__all__ = ["Source", "field_path", "parse_yaml"]
+__all__ = ["Source", "field_path", "locate_error", "parse_yaml"]
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 5x faster, same marks
 
@@ -40,6 +40,20 @@ class Source:
     def locate(self, err):
         """``err`` with this file and the field's line filled in."""
         return err.located(file=self.file, line=self.line_of(err.field))
+
+
+def locate_error(err, sources: dict):
+    """``err`` with the file and YAML line of the input it blames, when it names neither.
+
+    Parameters
+    ----------
+    err : SmoresError
+        An error of the core; its ``subject`` (``"topology"``, ``"poses"``) says which input it is about.
+    sources : dict
+        ``subject -> Source`` of the inputs read; with a single source, that one is blamed whatever the subject.
+    """
+    src = sources.get(err.subject) or (next(iter(sources.values())) if len(sources) == 1 else None)
+    return src.locate(err) if src is not None and err.file is None else err
 
 
 def parse_yaml(text: str, file: str):

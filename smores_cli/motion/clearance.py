@@ -270,7 +270,8 @@ def _plan(lat, order, node0, starts, slots, turn_steps, fixed, spacing, near) ->
                 anywhere = set(free)
                 attempts = [(lambda n, k, outer=outer: n in outer and lat.last.get(n, -1) < k,
                              lambda n, ring=ring: max(0, ring - _depth(lat, n))),
-                            (lambda n, k, anywhere=anywhere: n in anywhere and lat.last.get(n, -1) < k,  # ring unreachable
+                            # that ring is out of reach: anywhere free
+                            (lambda n, k, anywhere=anywhere: n in anywhere and lat.last.get(n, -1) < k,
                              lambda n, low=low: max(0, low - _depth(lat, n)))]
             path = None
             for goal, h in attempts:
