@@ -15,9 +15,10 @@ from pathlib import Path
 import click
 
 from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError
-from smores_cli.io import dumps, locate_error, write_text
+from smores_cli.io import dumps, locate_error, schemas, write_text
 
 __all__ = [
+    "MODULE_WIDTH",
     "Progress",
     "SmoresGroup",
     "call_core",
@@ -26,6 +27,7 @@ __all__ = [
     "input_path",
     "output_option",
     "routing_options",
+    "schema_range",
     "spanning_option",
     "warn_dropped",
 ]
@@ -80,6 +82,20 @@ output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, w
 spanning_option = click.option("--spanning-tree", is_flag=True,
                                help="Drop connections that close loops (reported) instead of rejecting the topology.")
 input_path = click.Path(dir_okay=False, allow_dash=True)
+
+
+def schema_range(name: str, *path: str):
+    """A click range type holding an option to the range of a field of schema ``name`` (``docs/formats.md``)."""
+    node = schemas.schema(name)
+    for key in path:
+        node = node[key]
+    lo = node.get("minimum", node.get("exclusiveMinimum"))
+    kind = click.IntRange if node.get("type") == "integer" else click.FloatRange
+    return kind(lo, node.get("maximum"), min_open="exclusiveMinimum" in node)
+
+
+MODULE_WIDTH = schema_range("topology", "properties", "module_width")
+"""The module width of an option, m: the range of ``module_width`` in ``schemas/topology.schema.json``."""
 _KIN = Kinematics()
 _SCHEDULE = click.option(
     "--schedule", type=click.Choice(SCHEDULES), default="pipelined", show_default=True,
@@ -93,16 +109,20 @@ def _routes_flag(default: bool):
                              "Algorithm 2's groups only).")
 
 
+def _limit(name: str):
+    return schema_range("experiment", "properties", "kinematics", "properties", name)
+
+
 _LIMITS = [
-    click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.speed, show_default=True,
+    click.option("--speed", type=_limit("speed"), default=_KIN.speed, show_default=True,
                  help="Maximum linear speed, m/s."),
-    click.option("--turn-rate", type=click.FloatRange(min=0, min_open=True), default=_KIN.turn_rate,
+    click.option("--turn-rate", type=_limit("turn_rate"), default=_KIN.turn_rate,
                  show_default=True, help="Maximum turn rate, rad/s."),
-    click.option("--approach-speed", type=click.FloatRange(min=0, min_open=True), default=_KIN.approach_speed,
+    click.option("--approach-speed", type=_limit("approach_speed"), default=_KIN.approach_speed,
                  show_default=True, help="Speed of the final straight approach, m/s."),
-    click.option("--dock-time", type=click.FloatRange(min=0), default=_KIN.dock_time, show_default=True,
+    click.option("--dock-time", type=_limit("dock_time"), default=_KIN.dock_time, show_default=True,
                  help="Seconds from contact until docked."),
-    click.option("--cell", type=click.FloatRange(min=0, min_open=True), default=_KIN.cell, show_default=True,
+    click.option("--cell", type=_limit("cell"), default=_KIN.cell, show_default=True,
                  help="Routing grid cell, m (Sec. 6: 0.10)."),
 ]
 

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import click
 
-from smores_cli.core import InputError
+from smores_cli.core import ExecutionError, InputError, check_poses
 from smores_cli.io import documents as docs
 from smores_cli.io import load_fleet, load_json, load_poses
 
-from .common import Progress, call_core, emit, input_path, output_option
+from .common import MODULE_WIDTH, Progress, call_core, emit, input_path, output_option
 
 __all__ = ["emulate", "execute", "plot", "simulate"]
 
@@ -71,7 +71,7 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
               help="On SIGINT/SIGTERM, write the final poses and connections here (JSON).")
 @click.option("--key-file", type=input_path, default=None,
               help="Shared key: refuse commands that are not signed with it (HMAC-SHA256).")
-@click.option("--module-width", type=click.FloatRange(min=0, min_open=True), default=0.08, show_default=True,
+@click.option("--module-width", type=MODULE_WIDTH, default=0.08, show_default=True,
               help="Module width w, m (with --plan: the plan's).")
 def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, seed, state_out, key_file,
             module_width):
@@ -94,7 +94,8 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
         connections, _ = docs.read_initial_connections(doc)
         module_width = plan.assignment.unfolding.topology.module_width
     else:
-        floor, _ = load_poses(poses_file)
+        floor, src = load_poses(poses_file)
+    call_core(check_poses, floor, module_width, sources={"poses": src})  # plan's rule: ids, spacing, overlaps
     poses = floor_poses(floor)
     key = read_key(key_file) if key_file else None
     serve(poses, floor.helpers.ids, fleet_out=fleet_out, state_out=state_out, bind=bind, base_port=base_port,
@@ -125,8 +126,12 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
     fleet_doc, fsrc = load_fleet(fleet_file)
     key = read_key(key_file) if key_file else None
     with Progress("executing") as progress:
-        report = call_core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,
-                       progress=progress, fleet_file=fsrc.file, sources={"topology": src})
+        try:
+            report = call_core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,
+                               progress=progress, fleet_file=fsrc.file, sources={"topology": src})
+        except ExecutionError as err:  # the fleet did not come up or stopped answering: the fleet file's
+            raise (err if err.file not in (None, src.file) else ExecutionError(
+                err.message, file=fsrc.file, field=err.field, expected=err.expected)) from None
     emit(report, output)
     if not report["success"]:
         click.echo(f"smores: error: {fsrc.file}: execution failed: {report['message']}", err=True)

@@ -16,7 +16,7 @@ from smores_cli.core import check_structure
 from smores_cli.experiments import SHAPES, generate_floor, generate_topology
 from smores_cli.io import load_topology, poses_yaml, topology_yaml
 
-from .common import Progress, call_core, emit_text, input_path
+from .common import MODULE_WIDTH, Progress, call_core, emit_text, input_path, schema_range
 
 __all__ = ["batch", "generate"]
 
@@ -68,22 +68,28 @@ _yaml_output_option = click.option("-o", "--output", type=click.Path(dir_okay=Fa
                                    help="Write the YAML here (atomically) instead of stdout.")
 
 
+def _floor_range(*path: str):
+    """The range of a generated floor's setting in ``schemas/experiment.schema.json``."""
+    return schema_range("experiment", "$defs", "floor", "properties", *path)
+
+
 @click.group()
 def generate():
     """Write random valid instances as YAML: a target topology, or floor poses for one."""
 
 
 @generate.command("topology")
-@click.option("--modules", "n", type=click.IntRange(min=1), required=True, help="Number of modules N (ids 0..N-1).")
+@click.option("--modules", "n", type=schema_range("experiment", "$defs", "instance", "properties", "generate",
+                                                  "properties", "modules", "oneOf", 0), required=True, help="Number of modules N (ids 0..N-1).")
 @click.option("--shape", type=click.Choice(SHAPES), default="tree", show_default=True,
               help="tree: random; snake: a chain; star: up to 4 straight arms; grid-tree: a spanning tree of a "
                    "near-square block.")
 @click.option("--lr-faces", is_flag=True,
               help="Let added modules mate with LEFT/RIGHT too (such docks need helpers when planning); "
                    "default TOP/BOTTOM only.")
-@click.option("--module-width", type=click.FloatRange(min=0, min_open=True), default=0.08, show_default=True,
+@click.option("--module-width", type=MODULE_WIDTH, default=0.08, show_default=True,
               help="Module width w, m.")
-@click.option("--seed", type=click.IntRange(min=0), required=True, help="Seed: equal arguments, equal output.")
+@click.option("--seed", type=schema_range("experiment", "$defs", "seed"), required=True, help="Seed: equal arguments, equal output.")
 @_yaml_output_option
 def generate_topology_command(n, shape, lr_faces, module_width, seed, output):
     """A random topology satisfying Definition 1, with open approach lanes, rooted (Algorithm 1) at module 0."""
@@ -95,12 +101,12 @@ def generate_topology_command(n, shape, lr_faces, module_width, seed, output):
 
 @generate.command("poses")
 @click.argument("topology", type=input_path)
-@click.option("--spread", type=click.FloatRange(min=0), required=True,
+@click.option("--spread", type=_floor_range("spread", "oneOf", 0), required=True,
               help="Side of the square (centred on the origin) the centres are drawn in, m.")
-@click.option("--min-gap", type=click.FloatRange(min=0), required=True,
+@click.option("--min-gap", type=_floor_range("min_gap"), required=True,
               help="Least gap between the circles round two modules, m: centres w*sqrt(2) + this apart.")
-@click.option("--seed", type=click.IntRange(min=0), required=True, help="Seed: equal arguments, equal output.")
-@click.option("--helpers", type=click.IntRange(min=0), default=0, show_default=True,
+@click.option("--seed", type=schema_range("experiment", "$defs", "seed"), required=True, help="Seed: equal arguments, equal output.")
+@click.option("--helpers", type=_floor_range("helpers"), default=0, show_default=True,
               help="Number of helping modules, ids H0, H1, ...")
 @_yaml_output_option
 def generate_poses_command(topology, spread, min_gap, seed, helpers, output):

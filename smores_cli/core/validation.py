@@ -2,7 +2,7 @@
 
 Checks, in order:
 
-1. at least one module, positive module width, unique ids;
+1. at least one module, positive module width, unique ids of 1 to :data:`MAX_ID_BYTES` bytes;
 2. every connection joins two known, distinct modules;
 3. each face of a module is used at most once;
 4. no BOTTOM-BOTTOM connection with Orientation 1 (Fig. 3b, excluded in Sec. 4.2);
@@ -30,7 +30,14 @@ from .geometry import Face
 from .model import Floor, Topology, Unfolding
 from .unfolding import unfold
 
-__all__ = ["OVERLAP_TOLERANCE", "check_floor", "check_structure", "overlapping", "validate"]
+__all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "OVERLAP_TOLERANCE", "check_floor", "check_id", "check_poses",
+           "check_structure", "overlapping", "validate"]
+
+MAX_ID_BYTES = 64
+"""Longest module id, bytes of UTF-8 of its text (``str(id)``): the hardware protocol's limit (docs/protocol.md)."""
+
+MAX_FLOOR_EXTENT = 1000
+"""Module widths the floor's centres may span along x or y (80 m for SMORES-EP): the routing grid covers them."""
 
 
 def _topology_error(message, **kw):
@@ -88,6 +95,7 @@ def check_structure(topology: Topology, spanning_tree: bool = False) -> Topology
                          expected="a positive number of metres, e.g. 0.08")
     seen = {}
     for i, m in enumerate(topology.modules):
+        check_id(m, f"modules[{i}]", "topology")
         key = str(m)
         if key in seen:
             raise _topology_error(f"module id {m!r} is listed twice (also modules[{seen[key]}])",
@@ -138,15 +146,24 @@ def validate(topology: Topology, spanning_tree: bool = False) -> Unfolding:
     return unfold(check_structure(topology, spanning_tree))
 
 
-def check_floor(floor: Floor, topology: Topology) -> None:
-    """Check the initial poses of the free modules (Sec. 4.2).
+def check_id(m, field: str, subject: str) -> None:
+    """Refuse a module id whose text is empty or longer than :data:`MAX_ID_BYTES` bytes of UTF-8.
 
-    One pose per target module (physical ids are their own namespace, only the
-    counts must match), finite numbers, helper ids distinct from module ids,
-    every pair of centres (modules and helpers) at least ``module_width``
-    apart ("d_ij greater than w"), and no two start squares intersecting by
-    more than :data:`OVERLAP_TOLERANCE` (:func:`overlapping`: two squares at
-    different headings overlap at centre distances up to w sqrt(2)).
+    Raises
+    ------
+    InputError
+        Naming ``field``; ``subject`` (``"topology"``, ``"poses"``) says which input is at fault.
+    """
+    size = len(str(m).encode("utf-8", "surrogatepass"))
+    if not 1 <= size <= MAX_ID_BYTES:
+        shown = repr(m) if size <= 2 * MAX_ID_BYTES else repr(str(m)[:MAX_ID_BYTES]) + "..."
+        raise InputError(f"module id {shown} is {size} bytes long", field=field, subject=subject,
+                         expected=f"an id of 1 to {MAX_ID_BYTES} bytes of UTF-8 (the hardware protocol's limit)")
+
+
+def check_floor(floor: Floor, topology: Topology) -> None:
+    """Check the initial poses of the free modules (Sec. 4.2): one pose per target module (physical ids are
+    their own namespace, only the counts must match), then :func:`check_poses` at the topology's module width.
 
     Raises
     ------
@@ -158,9 +175,29 @@ def check_floor(floor: Floor, topology: Topology) -> None:
         given = len(floor.modules)
         raise _poses_error(f"{given} module pose{'s' if given != 1 else ''} given for a topology of {n} "
                            f"module{'s' if n != 1 else ''}", field="modules", expected=f"{n} module poses")
+    check_poses(floor, topology.module_width)
+
+
+def check_poses(floor: Floor, w: float) -> None:
+    """Check the poses of modules and helpers on the floor, whatever they will build.
+
+    Ids of 1 to :data:`MAX_ID_BYTES` bytes (:func:`check_id`), helper ids
+    distinct from module ids (``1`` and ``'1'`` count as the same), finite
+    numbers, centres within :data:`MAX_FLOOR_EXTENT` module widths along x
+    and y, every pair of centres at least ``w`` apart ("d_ij greater than w"),
+    and no two start squares intersecting by more than
+    :data:`OVERLAP_TOLERANCE` (:func:`overlapping`: two squares at different
+    headings overlap at centre distances up to w sqrt(2)).
+
+    Raises
+    ------
+    InputError
+        Naming the field (``modules.<id>.x``) and, for a too-close pair, both modules.
+    """
     names = {}
     for group, poses in (("modules", floor.modules), ("helpers", floor.helpers)):
         for m in poses.ids:
+            check_id(m, f"{group}.{m}", "poses")
             if str(m) in names:
                 other_group, other = names[str(m)]
                 raise _poses_error(f"{group[:-1]} id {m!r} clashes with {other_group[:-1]} id {other!r}",
@@ -173,9 +210,9 @@ def check_floor(floor: Floor, topology: Topology) -> None:
             i, j = map(int, np.argwhere(bad)[0])
             raise _poses_error(f"{poses.array[i, j]} is not a finite number", field=f"{group}.{poses.ids[i]}.{'xy'[j] if j < 2 else 'theta'}",
                              expected="a finite number (metres or radians)")
-    w = topology.module_width
     ids = [("modules", m) for m in floor.modules.ids] + [("helpers", h) for h in floor.helpers.ids]
     xy = np.vstack([floor.modules.array[:, :2], floor.helpers.array[:, :2]])
+    _check_extent(xy, ids, w)
     pairs = cKDTree(xy).query_pairs(r=w * (1 - 1e-9), output_type="ndarray") if len(xy) > 1 else np.zeros((0, 2), int)
     if len(pairs):
         dist = np.linalg.norm(xy[pairs[:, 0]] - xy[pairs[:, 1]], axis=1)
@@ -189,6 +226,21 @@ def check_floor(floor: Floor, topology: Topology) -> None:
         raise _poses_error(f"{a!r} and {b!r} overlap by {depth * 1000:.1f} mm at their start poses, as squares of "
                            f"side {w} m at these headings", field=f"{'helpers' if b in helpers else 'modules'}.{b}",
                            expected=f"start squares that intersect by at most {OVERLAP_TOLERANCE * 1000:g} mm")
+
+
+def _check_extent(xy: np.ndarray, ids: list, w: float) -> None:
+    """Refuse centres that span more than :data:`MAX_FLOOR_EXTENT` module widths along x or y."""
+    if not len(xy):
+        return
+    span = xy.max(axis=0) - xy.min(axis=0)
+    limit = MAX_FLOOR_EXTENT * w
+    if span.max() <= limit:
+        return
+    far = int(np.argmax(np.abs(xy - np.median(xy, axis=0)).max(axis=1)))
+    group, m = ids[far]
+    raise _poses_error(f"the floor spans {span.max():.1f} m along {'xy'[int(np.argmax(span))]}, more than "
+                       f"{MAX_FLOOR_EXTENT} module widths ({limit:g} m); {m!r} stands farthest out",
+                       field=f"{group}.{m}", expected=f"every centre within a square of side {limit:g} m")
 
 
 OVERLAP_TOLERANCE = 1e-3

@@ -12,12 +12,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from smores_cli.core import SmoresError
-from smores_cli.io import parse_yaml, read_text, schemas
+from smores_cli.core import InputError, SmoresError
+from smores_cli.io import check_values, field_path, parse_yaml, read_text, schemas
 
 from .experiment import Experiment, Text, expand
 
-__all__ = ["load_experiment"]
+__all__ = ["MAX_RUNS", "load_experiment"]
+
+MAX_RUNS = 100_000
+"""Runs an experiment may expand to (instances x sizes x seeds x noise levels x modes): one folder each."""
 
 
 def _display(path: Path) -> str:
@@ -38,6 +41,33 @@ def _read(path: Path) -> Text:
     return Text(name=name, text=text, folder=path.resolve().parent.name)
 
 
+def _count(value, default: int) -> int:
+    """Seeds of a ``seeds:`` value (a list or ``{start, count}``)."""
+    if value is None:
+        return default
+    return int(value["count"]) if isinstance(value, dict) else len(value)
+
+
+def _check_run_count(data: dict, source) -> None:
+    """Refuse, before expanding it, an experiment of more than :data:`MAX_RUNS` runs (naming the instance
+    that goes past the limit)."""
+    seeds = _count(data.get("seeds"), 1)
+    simulate = data.get("run") == "simulate"
+    noise = len(data.get("noise") or [{}]) if simulate else 1
+    modes = len(data.get("modes") or ["pipelined"])
+    total = 0
+    for i, inst in enumerate(data["instances"]):
+        sizes = (inst.get("generate") or {}).get("modules", 1)
+        routed = inst.get("routes", data.get("routes", True)) is not False
+        total += (len(sizes) if isinstance(sizes, list) else 1) * _count(inst.get("seeds"), seeds) * noise * \
+            (modes if routed else 1)
+        if total > MAX_RUNS:
+            raise source.locate(InputError(f"the experiment has more than {MAX_RUNS} runs by this instance "
+                                           f"({total} so far)", field=f"instances[{i}]",
+                                           expected=f"at most {MAX_RUNS} runs: fewer seeds, sizes, noise levels "
+                                                    "or modes"))
+
+
 def load_experiment(path: str) -> Experiment:
     """Parse, schema-check and expand an experiment file.
 
@@ -55,11 +85,14 @@ def load_experiment(path: str) -> Experiment:
     Raises
     ------
     InputError
-        For an unreadable or malformed experiment file, with the file, line and field.
+        For an unreadable or malformed experiment file, with the file, line and field; for an experiment
+        of more than :data:`MAX_RUNS` runs.
     """
     text, name = read_text(path)
     data, source = parse_yaml(text, name)
     schemas.check(data, "experiment", source)
+    check_values(data, source, field_path)
+    _check_run_count(data, source)
     base = Path(path).resolve().parent
     files = {}
     for i, inst in enumerate(data["instances"]):

@@ -1,7 +1,7 @@
 """The imperative shell's file side: YAML/JSON in, JSON out, schemas, run logs, plots.
 
-``yaml_source``, ``schemas``, ``files``
-    YAML with line numbers, the JSON Schemas, the loaders of the input files.
+``yaml_source``, ``schemas``, ``files``, ``limits``
+    YAML with line numbers, the JSON Schemas, the loaders of the input files, the limits of what is read.
 ``documents``
     The JSON documents of every step (``smores.plan/1`` and friends), both ways.
 ``output``, ``instances``, ``summary``
@@ -20,7 +20,9 @@ _NAMES = {
     **dict.fromkeys(["dumps", "write_text"], "output"),
     **dict.fromkeys(["topology_yaml", "poses_yaml"], "instances"),
     "summary_text": "summary",
-    "parse_yaml": "yaml_source", "locate_error": "yaml_source",
+    "parse_yaml": "yaml_source", "locate_error": "yaml_source", "field_path": "yaml_source",
+    **dict.fromkeys(["check_values", "MAX_TEXT_BYTES", "MAX_DOCUMENT_BYTES", "MAX_DEPTH", "MAX_ALIAS_NODES"],
+                    "limits"),
     "read_initial_connections": "documents",
     **dict.fromkeys(["RunLog", "Run", "read_run"], "runlog"),
     "RESULT_KINDS": "plots", "plot_run": "plots", "plot_results": "result_plots",

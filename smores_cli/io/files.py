@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
+import os
+import stat
 import sys
 from pathlib import Path
 
@@ -10,38 +13,77 @@ import numpy as np
 
 from smores_cli.core import Connection, Floor, InputError, Poses, Topology, parse_face
 
+from .limits import MAX_DEPTH, MAX_DOCUMENT_BYTES, MAX_TEXT_BYTES, check_values, size_text
 from .schemas import check
-from .yaml_source import Source, parse_yaml
+from .yaml_source import Source, field_path, parse_yaml
 
-__all__ = ["DEFAULT_MODULE_WIDTH", "load_fleet", "load_json", "load_poses", "load_topology", "read_text"]
+__all__ = ["DEFAULT_MODULE_WIDTH", "load_fleet", "load_json", "load_poses", "load_topology", "read_text",
+           "wrap_heading"]
 
 DEFAULT_MODULE_WIDTH = 0.08
 """w, metres: an SMORES-EP module is an 80 mm cube (Sec. 3)."""
 
 
-def read_text(path: str) -> tuple[str, str]:
-    """Read a file, or standard input for ``-``; returns ``(text, display name)``."""
+def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[str, str]:
+    """Read a file, or standard input for ``-``; returns ``(text, display name)``.
+
+    Parameters
+    ----------
+    path : str
+        A regular file, a pipe, or ``-`` for standard input; devices (``/dev/zero``) are refused.
+    limit : int
+        The most bytes accepted (:data:`~smores_cli.io.limits.MAX_TEXT_BYTES`); only that much is ever read.
+
+    Raises
+    ------
+    InputError
+        Naming the file: missing, a folder or a device, longer than ``limit``, not UTF-8, unreadable.
+    """
     name = "<stdin>" if path == "-" else path
     try:
         if path == "-":
             stream = getattr(sys.stdin, "buffer", None)
-            return (stream.read().decode("utf-8") if stream is not None else sys.stdin.read()), name
-        return Path(path).read_text(encoding="utf-8"), name
+            if stream is None:  # a text stream (tests): already decoded
+                text = sys.stdin.read(limit + 1)
+                return _within(text, len(text.encode("utf-8")), limit, name), name
+            return _decoded(_within(stream.read(limit + 1), None, limit, name), name), name
+        mode = os.stat(path).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(path)
+        if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+            raise InputError("not a regular file (a device or socket)", file=name,
+                             expected="a regular file, a pipe or - for standard input")
+        with open(path, "rb") as fh:
+            return _decoded(_within(fh.read(limit + 1), None, limit, name), name), name
     except FileNotFoundError:
         raise InputError("no such file", file=name) from None
     except IsADirectoryError:
         raise InputError("is a directory, not a file", file=name) from None
+    except (OSError, ValueError) as exc:  # ValueError: a path with a NUL byte
+        raise InputError(f"cannot read: {getattr(exc, 'strerror', None) or exc}", file=name) from None
+
+
+def _within(data, size: int | None, limit: int, name: str):
+    """``data`` (read up to ``limit + 1`` bytes) when it is at most ``limit`` bytes long."""
+    if (len(data) if size is None else size) > limit:
+        raise InputError(f"the file is larger than {size_text(limit)}", file=name,
+                         expected=f"at most {size_text(limit)} (docs/formats.md, Limits)")
+    return data
+
+
+def _decoded(data: bytes, name: str) -> str:
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputError(f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})", file=name,
                          expected="a UTF-8 text file") from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
 
 
 def _load_yaml_file(path: str, schema_name: str):
     text, name = read_text(path)
     data, source = parse_yaml(text, name)
     check(data, schema_name, source)
+    check_values(data, source, field_path)
     return data, source
 
 
@@ -77,12 +119,19 @@ def _poses(block: dict, group: str, source: Source) -> Poses:
             raise source.locate(InputError(f"{m!r} is not a module id", field=f"{group}.{m}",
                                            expected="an integer or a string"))
         ids.append(m)
-        rows.append([float(p["x"]), float(p["y"]), float(p["theta"])])
+        rows.append([float(p["x"]), float(p["y"]), wrap_heading(float(p["theta"]))])
     return Poses(tuple(ids), np.array(rows, dtype=float).reshape(len(ids), 3))
 
 
+def wrap_heading(theta: float) -> float:
+    """A heading wrapped to (-pi, pi], radians (exactly: ``math.remainder``)."""
+    wrapped = math.remainder(theta, 2 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
 def load_poses(path: str) -> tuple[Floor, Source]:
-    """Parse and schema-check a poses YAML file (``modules:`` and optional ``helpers:``)."""
+    """Parse and schema-check a poses YAML file (``modules:`` and optional ``helpers:``); headings are wrapped
+    to (-pi, pi] (:func:`wrap_heading`)."""
     data, source = _load_yaml_file(path, "poses")
     floor = Floor(modules=_poses(data["modules"], "modules", source),
                   helpers=_poses(data.get("helpers"), "helpers", source))
@@ -97,6 +146,22 @@ def _reject_constant(name):
     raise _NonFiniteNumber(name)
 
 
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs):
+    """A JSON object as a dict, refusing a key given twice (as the YAML loader does)."""
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise _DuplicateKey(key)
+            seen.add(key)
+    return out
+
+
 _SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan"}
 """The schema of each document format, so a command that reads several formats checks each by its own."""
 
@@ -108,18 +173,24 @@ def load_fleet(path: str) -> tuple[dict, Source]:
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:
     """Read a smores JSON document, check its ``format`` and schema."""
-    text, name = read_text(path)
+    text, name = read_text(path, MAX_DOCUMENT_BYTES)
     source = Source(name)
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg} (column {exc.colno})", file=name, line=exc.lineno,
                          expected="a smores JSON document") from None
     except _NonFiniteNumber as exc:
         raise InputError(f"not valid JSON: {exc} is not a JSON number", file=name,
                          expected="finite numbers only") from None
+    except _DuplicateKey as exc:
+        raise InputError(f"key {exc.args[0]!r} is given twice in one object", file=name, expected="each key once") from None
+    except RecursionError:
+        raise InputError(f"the document nests deeper than {MAX_DEPTH} levels", file=name,
+                         expected=f"at most {MAX_DEPTH} levels") from None
     except ValueError as exc:  # e.g. an integer too long to convert
         raise InputError(f"not valid JSON: {exc}", file=name) from None
+    check_values(doc, source, field_path)
     if not isinstance(doc, dict):
         kind = {list: "a JSON array", str: "a JSON string", bool: "a JSON boolean", type(None): "JSON null"}
         raise InputError(f"the file holds {kind.get(type(doc), 'a JSON number')}, not a smores document", file=name,

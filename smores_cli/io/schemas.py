@@ -6,6 +6,7 @@ The schemas live in the repository's top-level ``schemas/`` folder.
 from __future__ import annotations
 
 import json
+import math
 from functools import cache
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import jsonschema
 
 from smores_cli.core import InputError
 
+from .limits import shown_number
 from .yaml_source import Source, field_path
 
 __all__ = ["SCHEMA_DIR", "check", "schema"]
@@ -57,7 +59,22 @@ def _shown(value) -> str:
         return "null"
     if isinstance(value, bool):
         return "true" if value else "false"
-    return repr(value)
+    if isinstance(value, str) and len(value) > 80:
+        return repr(value[:60] + "...") + f" ({len(value)} characters)"
+    return shown_number(value)
+
+
+_BOUND_WORDS = {"exclusiveMinimum": "greater than", "minimum": "at least", "maximum": "at most",
+                "exclusiveMaximum": "less than"}
+
+
+def _range(node: dict) -> str:
+    """The range a schema node allows: ``from 0.001 to 10``, ``at least 0``, ``greater than 0 and at most 1``,
+    ``greater than 0 (from 0.001 to 10)``."""
+    if "minimum" in node and "maximum" in node:
+        span = f"from {node['minimum']} to {node['maximum']}"
+        return f"greater than {node['exclusiveMinimum']} ({span})" if "exclusiveMinimum" in node else span
+    return " and ".join(f"{word} {node[k]}" for k, word in _BOUND_WORDS.items() if k in node)
 
 
 def _explain(err) -> tuple[str, str | None]:
@@ -80,13 +97,17 @@ def _explain(err) -> tuple[str, str | None]:
         extra = [k for k in inst if k not in known] if isinstance(inst, dict) else []
         what = f"unknown field {extra[0]!r}" if extra else "unknown field(s)"
         return what, "only " + ", ".join(sorted(known))
-    if v in ("exclusiveMinimum", "minimum", "maximum", "exclusiveMaximum"):
-        word = {"exclusiveMinimum": "greater than", "minimum": "at least", "maximum": "at most",
-                "exclusiveMaximum": "less than"}[v]
-        return f"{shown} is out of range", f"a number {word} {err.validator_value}"
+    if v in _BOUND_WORDS:
+        unit = f", {desc}" if desc else ""
+        kind = "an integer" if err.schema.get("type") == "integer" else "a number"
+        what = "is not a finite number" if isinstance(inst, float) and math.isinf(inst) else "is out of range"
+        return f"{shown} {what}", f"{kind} {_range(err.schema)}{unit}"
     if v in ("minItems", "maxItems"):
         word = {"minItems": "at least", "maxItems": "at most"}[v]
         return f"{shown} has {len(inst)} item(s)", f"{word} {err.validator_value}"
+    if v in ("minProperties", "maxProperties"):
+        word = {"minProperties": "at least", "maxProperties": "at most"}[v]
+        return f"{shown} has {len(inst)} entries", f"{word} {err.validator_value}"
     return err.message, desc
 
 

@@ -8,6 +8,8 @@ import yaml
 
 from smores_cli.core import InputError
 
+from .limits import MAX_ALIAS_NODES, MAX_DEPTH
+
 __all__ = ["Source", "field_path", "locate_error", "parse_yaml"]
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 5x faster, same marks
@@ -67,22 +69,64 @@ def parse_yaml(text: str, file: str):
     Raises
     ------
     InputError
-        On a syntax error (with its line) or a key given twice.
+        On a syntax error (with its line), a key given twice, aliases that expand past
+        :data:`~smores_cli.io.limits.MAX_ALIAS_NODES` nodes or nesting deeper than
+        :data:`~smores_cli.io.limits.MAX_DEPTH` (its numbers are checked by
+        :func:`~smores_cli.io.limits.check_values`, after the schema).
     """
-    loader = _Loader(text)
     try:
-        node = loader.get_single_node()
-        lines = {}
-        data = None if node is None else _convert(loader, node, "", lines)
+        _check_shape(text)
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            lines = {}
+            data = None if node is None else _convert(loader, node, "", lines)
+        finally:
+            loader.dispose()
     except InputError as err:
         raise err.located(file=file) from None
     except yaml.MarkedYAMLError as exc:
         raise _syntax_error(exc, text, file) from None
     except yaml.YAMLError as exc:
         raise InputError(f"YAML error: {exc}", file=file) from None
+    return data, Source(file, lines)
+
+
+def _check_shape(text: str) -> None:
+    """Refuse, from the event stream alone (no recursion, nothing expanded), a document nested deeper than
+    :data:`MAX_DEPTH` or whose aliases would add more than :data:`MAX_ALIAS_NODES` nodes ("billion laughs")."""
+    loader = _Loader(text)
+    try:
+        sizes = {}  # anchor -> nodes of what it names, its own aliases expanded
+        stack = []  # [anchor, nodes] of the open collections
+        added = 0
+        while loader.check_event():
+            event = loader.get_event()
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                if len(stack) >= MAX_DEPTH:
+                    raise InputError(f"the document nests deeper than {MAX_DEPTH} levels",
+                                     line=event.start_mark.line + 1, expected=f"at most {MAX_DEPTH} levels")
+                stack.append([event.anchor, 1])
+                continue
+            if isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                anchor, nodes = stack.pop()
+            elif isinstance(event, yaml.ScalarEvent):
+                anchor, nodes = event.anchor, 1
+            elif isinstance(event, yaml.AliasEvent):
+                anchor, nodes = None, sizes.get(event.anchor, 1)
+                added += nodes
+                if added > MAX_ALIAS_NODES:
+                    raise InputError(f"YAML aliases expand the document by more than {MAX_ALIAS_NODES} nodes "
+                                     f"(*{event.anchor} here)", line=event.start_mark.line + 1,
+                                     expected=f"aliases that add at most {MAX_ALIAS_NODES} nodes")
+            else:
+                continue
+            if anchor is not None:
+                sizes[anchor] = nodes
+            if stack:
+                stack[-1][1] += nodes
     finally:
         loader.dispose()
-    return data, Source(file, lines)
 
 
 def _syntax_error(exc, text: str, file: str) -> InputError:

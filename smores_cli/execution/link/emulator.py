@@ -88,6 +88,7 @@ import sys
 import threading
 import time as wallclock
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -529,12 +530,24 @@ class Emulator:
                 self._emit(self._mocap_sock, data, addr)
 
 
+def _remove_fleet_file(path, text: str | None) -> None:
+    """Remove the fleet file this emulator wrote (and nobody replaced since): its fleet is no longer up."""
+    if text is None:
+        return
+    try:
+        if Path(path).read_text(encoding="utf-8") == text:
+            Path(path).unlink()
+    except OSError:  # gone already, or unreadable: not ours to touch
+        pass
+
+
 def serve(poses: dict, helpers=(), *, fleet_out, state_out=None, stop_event: threading.Event | None = None,
           **emulator_kw) -> dict:
     """Serve an :class:`Emulator` until SIGINT/SIGTERM (or ``stop_event``); what ``smores emulate`` runs.
 
     FLEET.yaml (``fleet_out``, the fleet document as YAML) is written atomically once every socket is bound
-    and the modules are answering, so a host that waits for the file can connect at once.  On stop the
+    and the modules are answering, so a host that waits for the file can connect at once; it is removed
+    when serving stops, for whatever reason, so that no fleet file outlives its fleet.  On stop the
     state document is written to ``state_out`` (JSON, indent 2) if given.
 
     Parameters
@@ -563,10 +576,12 @@ def serve(poses: dict, helpers=(), *, fleet_out, state_out=None, stop_event: thr
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             saved[sig] = signal.signal(sig, lambda *_: stop_event.set())
+    fleet_text = None
     try:
         doc = emulator.start()
         try:
-            write_text(yaml.safe_dump(doc, sort_keys=False), str(fleet_out))
+            fleet_text = yaml.safe_dump(doc, sort_keys=False)
+            write_text(fleet_text, str(fleet_out))
             ports = sorted(v["port"] for v in doc["modules"].values())
             print(f"smores emulate: {len(ports)} modules on {emulator.bind} ports {ports[0]}-{ports[-1]}, "
                   f"motion capture on port {doc['mocap']['port']}; fleet document in {fleet_out}; "
@@ -577,6 +592,7 @@ def serve(poses: dict, helpers=(), *, fleet_out, state_out=None, stop_event: thr
         finally:
             state = emulator.stop()
     finally:
+        _remove_fleet_file(fleet_out, fleet_text)
         for sig, handler in saved.items():
             signal.signal(sig, handler)
     if state_out is not None:
