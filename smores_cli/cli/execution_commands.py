@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from smores_cli.core import ExecutionError, InputError, check_poses
+from smores_cli.core import ExecutionError, InputError, SmoresError, check_poses
 from smores_cli.io import documents as docs
 from smores_cli.io import load_fleet, load_json, load_poses
 
@@ -151,21 +151,24 @@ def plot(run_file, kind, output):
     """Plot a run logged by smores simulate or smores execute, or the results.csv of smores batch."""
     from smores_cli.io import RESULT_KINDS, plot_results, plot_run
 
-    if Path(run_file).suffix.lower() == ".csv":
-        from smores_cli.experiments import parse_results_csv
-        from smores_cli.io import read_text
+    try:
+        if Path(run_file).suffix.lower() == ".csv":
+            from smores_cli.experiments import parse_results_csv
+            from smores_cli.io import read_text
 
-        kind = kind or "makespan"
-        if kind not in RESULT_KINDS:
-            raise InputError(f"--kind {kind} draws a run log (.mcap), not a results.csv", file=run_file,
-                             field="--kind", expected="scaling or makespan for results.csv")
-        text, name = read_text(run_file)
-        plot_results(parse_results_csv(text, name), kind, output)
-        return
-    from smores_cli.io import read_run
+            kind = kind or "makespan"
+            if kind not in RESULT_KINDS:
+                raise InputError(f"--kind {kind} draws a run log (.mcap), not a results.csv", file=run_file,
+                                 field="--kind", expected="scaling or makespan for results.csv")
+            text, name = read_text(run_file)
+            plot_results(parse_results_csv(text, name), kind, output)
+            return
+        from smores_cli.io import read_run
 
-    kind = kind or "paths"
-    if kind in RESULT_KINDS:
-        raise InputError(f"--kind {kind} draws the results.csv of smores batch, not a run log", file=run_file,
-                         field="--kind", expected="paths, alignment or timeline for a run log")
-    plot_run(read_run(run_file), kind, output)
+        kind = kind or "paths"
+        if kind in RESULT_KINDS:
+            raise InputError(f"--kind {kind} draws the results.csv of smores batch, not a run log", file=run_file,
+                             field="--kind", expected="paths, alignment or timeline for a run log")
+        plot_run(read_run(run_file), kind, output)
+    except SmoresError as err:  # what the figure lacks is the input's fault: name the path given
+        raise err.located(file=run_file) from None

@@ -24,7 +24,9 @@ rerunning a batch skips those whose ``row.json`` matches the spec (resume),
 and redoes the others.  Every exception of a run becomes a failed row (its
 type and one-line message); a worker process that dies is a failed row too.
 ``results.csv`` (rows in the experiment's order) and ``summary.md`` are
-written atomically once every run has its row.
+written atomically once every run has its row; a batch with runs to do
+removes those of an earlier batch first, so that a batch that fails
+midway leaves whole run folders and no table that disagrees with them.
 """
 from __future__ import annotations
 
@@ -370,10 +372,16 @@ def run_batch(experiment, out_dir, *, jobs: int | None = None, scheduler: str | 
     client = _connect(scheduler) if scheduler is not None else None
     try:
         _writable(out)
-    except InputError:
+        if pending:  # results.csv and summary.md hold every run or are not there: the old ones go until then
+            for stale in (out / "results.csv", out / "summary.md"):
+                stale.unlink(missing_ok=True)
+    except (InputError, OSError) as exc:
         if client is not None:
             client.close()
-        raise
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"cannot replace the results: {exc.strerror or exc}", file=str(out), field="--output",
+                         expected="a writable folder") from None
     if client is not None:
         engine = _dask(order, client, fn, jobs)
     elif (jobs or 1) > 1 and len(order) > 1:

@@ -30,6 +30,7 @@ from smores_cli.core import (
     ScheduledAction,
     Topology,
     Unfolding,
+    check_id,
     check_structure,
     unfold,
 )
@@ -261,14 +262,17 @@ def read_unfolding(doc: dict) -> Unfolding:
                          expected=err.expected) from None
 
 
-def _read_poses(rows: list) -> Poses:
+def _read_poses(rows: list, group: str) -> Poses:
+    for i, r in enumerate(rows):  # the ids go on the wire: the protocol's limit, as at load of a poses file
+        check_id(r["id"], f"initial.{group}[{i}].id", "poses")
     return Poses(tuple(r["id"] for r in rows), np.array([[r["x"], r["y"], r["theta"]] for r in rows], dtype=float))
 
 
 def read_assignment(doc: dict) -> Assignment:
     """Rebuild the :class:`Assignment` of an assigned or plan document."""
     unfolding = read_unfolding(doc)
-    floor = Floor(modules=_read_poses(doc["initial"]["modules"]), helpers=_read_poses(doc["initial"].get("helpers", [])))
+    floor = Floor(modules=_read_poses(doc["initial"]["modules"], "modules"),
+                  helpers=_read_poses(doc["initial"].get("helpers", []), "helpers"))
     targets = unfolding.topology.modules
     mapping = {_typed(targets, k, f"assignment.{k}"): m for k, m in doc["assignment"].items()}
     if set(mapping) != set(targets) or sorted(map(str, mapping.values())) != sorted(map(str, floor.modules.ids)):

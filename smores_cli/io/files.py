@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from smores_cli.core import Connection, Floor, InputError, Poses, Topology, parse_face
+from smores_cli.core import Connection, Floor, InputError, Poses, Topology, check_id, parse_face
 
 from .limits import MAX_DEPTH, MAX_DOCUMENT_BYTES, MAX_TEXT_BYTES, check_values, size_text
 from .schemas import check
@@ -167,8 +167,15 @@ _SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assi
 
 
 def load_fleet(path: str) -> tuple[dict, Source]:
-    """Parse and schema-check a fleet YAML file (``modules: {id: {host, port}}``, ``mocap: {host, port}``)."""
-    return _load_yaml_file(path, "fleet")
+    """Parse and schema-check a fleet YAML file (``modules: {id: {host, port}}``, ``mocap: {host, port}``); ids
+    as in a poses file (:func:`smores_cli.core.check_id`)."""
+    data, source = _load_yaml_file(path, "fleet")
+    for m in data["modules"]:
+        try:
+            check_id(m, f"modules.{m}", "fleet")
+        except InputError as err:
+            raise source.locate(err) from None
+    return data, source
 
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:

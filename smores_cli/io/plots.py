@@ -202,17 +202,18 @@ def _time_or_none(value, where: str):
 
 
 def _report_actions(run: Run) -> list | None:
-    """Actions of the ``report.json`` attachment, or None when there is none."""
+    """Actions of the ``report.json`` attachment, or None when there is none; ``start`` is None for an action
+    that never started (the run stopped first: ``--max-time``, a failure, Ctrl-C)."""
     report = run.attachments.get("report.json")
     if not isinstance(report, dict) or not isinstance(report.get("actions"), list):
         return None
     out = []
     for i, a in enumerate(report["actions"]):
-        if not isinstance(a, dict) or "module" not in a or a.get("start") is None:
-            raise InputError(f"report.json: actions[{i}] has no module or start",
+        if not isinstance(a, dict) or "module" not in a:
+            raise InputError(f"report.json: actions[{i}] has no module",
                              expected='{"module", "to", "helper", "start", "aligned", "docked", "outcome", "retries"}')
         out.append({"module": a["module"], "to": a.get("to"), "helper": a.get("helper"),
-                    "start": _time_or_none(a["start"], f"actions[{i}].start"),
+                    "start": _time_or_none(a.get("start"), f"actions[{i}].start"),
                     "aligned": _time_or_none(a.get("aligned"), f"actions[{i}].aligned"),
                     "docked": _time_or_none(a.get("docked"), f"actions[{i}].docked"),
                     "outcome": a.get("outcome") or ("docked" if a.get("docked") is not None else "failed"),
@@ -290,21 +291,27 @@ def _timeline(run: Run) -> Figure:
     if not actions:
         raise _nothing("report.json attachment and no start/aligned/docked/failure events")
     rows: dict = {}
-    for a in sorted(actions, key=lambda a: (a["start"], id_key(a["module"]))):
+    for a in sorted(actions, key=lambda a: (a["start"] is None, a["start"] or 0.0, id_key(a["module"]))):
         rows.setdefault(a["module"], []).append(a)
     run_end = _run_end(run, actions)
-    span = max(run_end - min(a["start"] for a in actions), 1e-6)
+    span = max(run_end - min((a["start"] for a in actions if a["start"] is not None), default=0.0), 1e-6)
+    waiting = sum(a["start"] is None for a in actions)
     label = len(rows) <= LABEL_LIMIT
     height = 0.32 * len(rows) + 1.8 if label else 8.0
     fig = Figure(figsize=(10, max(3.2, height)), layout="constrained")
     ax = fig.add_subplot()
     for row, (module, row_actions) in enumerate(rows.items()):
         for a in row_actions:
+            if a["start"] is None:
+                if label:
+                    ax.annotate("not started", (0.0, row), xycoords=("axes fraction", "data"), xytext=(4, 0),
+                                textcoords="offset points", va="center", fontsize=FONT_SIZE - 1, color="0.25")
+                continue
             bars = [(s, max(e - s, span * 0.004), c) for s, e, c in _segments(run, a, run_end)]
             for s, width, c in bars:
                 ax.broken_barh([(s, width)], (row - 0.38, 0.76), facecolors=c, edgecolor="none")
             notes = ([f"{a['retries']} retr{'y' if a['retries'] == 1 else 'ies'}"] if a["retries"] else []) + \
-                (["failed"] if a["outcome"] == "failed" else []) + (["unfinished"] if a["outcome"] == "running" else [])
+                (["failed"] if a["outcome"] == "failed" else []) + (["unfinished"] if a["outcome"] not in ("docked", "failed") else [])
             if notes and label:
                 end = bars[-1][0] + bars[-1][1]
                 ax.annotate(", ".join(notes), (end, row), xytext=(4, 0), textcoords="offset points", va="center",
@@ -322,11 +329,14 @@ def _timeline(run: Run) -> Figure:
     handles = [Patch(color=_TRAVEL_COLOR, label="travel (start \u2192 aligned)"),
                Patch(color=_DOCK_COLOR, label="approach and dock (aligned \u2192 docked)"),
                Patch(color=FAIL_COLOR, label="failed")][: 3 if any(a["outcome"] == "failed" for a in actions) else 2]
-    if any(a["outcome"] == "running" for a in actions):
+    if any(a["outcome"] not in ("docked", "failed") and a["start"] is not None for a in actions):
         handles.append(Patch(color=_OPEN_COLOR, label="unfinished"))
+    if waiting == len(actions):  # nothing started: the run's span, from 0
+        ax.set_xlim(0.0, max(run_end, 1.0))
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=FONT_SIZE, frameon=False)
     failed = sum(a["outcome"] == "failed" for a in actions)
-    ax.set_title(_title(f"Assembly timeline ({counted(len(actions), 'action')}, {failed} failed)", run))
+    later = f", {waiting} not started" if waiting else ""
+    ax.set_title(_title(f"Assembly timeline ({counted(len(actions), 'action')}, {failed} failed{later})", run))
     return fig
 
 

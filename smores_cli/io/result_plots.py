@@ -12,6 +12,8 @@ Drawn and written as the run-log figures of :mod:`.plots` are (Agg canvas, atomi
 
 from __future__ import annotations
 
+import math
+
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
@@ -81,7 +83,7 @@ def _scaling(rows, title) -> Figure:
 
 def _makespan(rows, title) -> Figure:
     if not rows:
-        raise InputError("nothing to plot: results.csv has no rows", expected="results.csv of smores batch")
+        raise InputError("nothing to plot: the file has no rows", expected="results.csv of smores batch")
     instances = list(dict.fromkeys(r["instance"] for r in rows))
     modes = _modes(rows)
     simulated = any(r.get("run") == "simulate" for r in rows)
@@ -129,6 +131,15 @@ def _makespan(rows, title) -> Figure:
     return fig
 
 
+def _check_finite(rows) -> None:
+    """Refuse a number that is not finite (``1e400`` reads as infinity): one line naming its row and column."""
+    for i, row in enumerate(rows):
+        for column, value in row.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise InputError(f"{value} is not a finite number", line=i + 2, field=column,
+                                 expected="results.csv written by smores batch")
+
+
 def plot_results(rows, kind: str, out_path, title: str | None = None) -> None:
     """Draw a figure of a batch's ``results.csv`` rows and write it to ``out_path``.
 
@@ -153,12 +164,15 @@ def plot_results(rows, kind: str, out_path, title: str | None = None) -> None:
     Raises
     ------
     InputError
-        For an unknown kind or image format, or nothing to plot.
+        For an unknown kind or image format, a number that is not finite (its line, if each row is one
+        line, and column), or nothing to plot.
     """
     draw = {"scaling": _scaling, "makespan": _makespan}.get(kind)
     if draw is None:
         raise InputError(f"unknown plot kind {kind!r} for results.csv", field="--kind",
                          expected=", ".join(RESULT_KINDS))
+    rows = list(rows)
+    _check_finite(rows)
     with matplotlib.rc_context({"font.size": FONT_SIZE + 1, "axes.titlesize": FONT_SIZE + 2}):
-        fig = draw(list(rows), title)
+        fig = draw(rows, title)
         save_png(fig, out_path)
