@@ -24,8 +24,10 @@ dropped and counted, never raised):
 
 Every accepted command is answered with a ``State`` (a Connector after its
 ``Ack``); a module also sends a ``State`` at least every
-:data:`STATE_PERIOD` (0.1 s) and a ``Heartbeat`` every
-:data:`HEARTBEAT_PERIOD` (0.2 s) to the last address it heard from.
+:data:`STATE_PERIOD` (25 ms) on its own clock, whatever it receives (the
+host's liveness rule counts missed reports, ``docs/protocol.md``), and a
+``Heartbeat`` every :data:`HEARTBEAT_PERIOD` (0.2 s) to the last address it
+heard from.
 
 ``State.dofs`` is ``(LEFT, RIGHT, PAN, TILT)`` (``protocol.DOF_NAMES``) in radians
 (indices as in ``Dof``): the two wheel angles are the commanded wheel speeds
@@ -112,7 +114,7 @@ __all__ = [
 ]
 
 WATCHDOG = 0.25  # s without a Wheel command before a module stops
-STATE_PERIOD = 0.1  # s: a module reports its State at least this often to the last host it heard from
+STATE_PERIOD = 0.025  # s: a module reports its State at least this often to the last host it heard from
 SUBSCRIPTION = 2.0  # s a Heartbeat keeps its sender subscribed to the motion-capture stream
 HEARTBEAT_PERIOD = 0.2  # s between a module's Heartbeats to the last host it heard from
 SESSION_IDLE = 2.0  # s without an accepted datagram after which a module forgets the host's sequence numbers
@@ -507,7 +509,7 @@ class Emulator:
             if mod.last_wheel is not None and now - mod.last_wheel > WATCHDOG:
                 self.fleet.drive(mod.id, 0.0, 0.0)
                 mod.last_wheel = None
-            if mod.host is not None and now - mod.last_state >= STATE_PERIOD:
+            if mod.host is not None and now - mod.last_state > STATE_PERIOD - self.period:  # next tick: too late
                 self._report(mod, mod.host, now)
             if mod.host is not None and now - mod.last_heartbeat >= HEARTBEAT_PERIOD:
                 self._send(mod, protocol.Heartbeat(self.time()), mod.host)

@@ -135,7 +135,7 @@ class Ack:
 
 @dataclass(frozen=True)
 class State:
-    """Module -> host: what a module reports after each command and at least every 100 ms.
+    """Module -> host: what a module reports after each command and at least every 25 ms (its own clock).
 
     Attributes
     ----------

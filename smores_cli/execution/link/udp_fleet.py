@@ -18,14 +18,23 @@ with the motion-capture bridge.
   ``ack_timeout`` (or a refusing one) is an :class:`ExecutionError`.  A new
   command for the same face supersedes a pending one.
 * **State and poses.**  Modules answer every command with a ``State`` (and
-  report at least every 100 ms); the host subscribes to the pose stream with
+  report at least every 25 ms); the host subscribes to the pose stream with
   a ``Heartbeat`` to the mocap port at 5 Hz (and sends one to every module
   too, as ``docs/protocol.md`` has it).  :meth:`mocap` gives the latest
   pose per module, stamped with the host's clock (:meth:`time`) at arrival.
-  :meth:`step` raises :class:`ExecutionError` when a module's last State is
-  older than ``module_timeout`` or its last pose older than
-  ``mocap_timeout`` (only once the first one has arrived; :meth:`start`
-  waits for the first of each).
+* **Liveness** (``docs/protocol.md``, "Liveness").  A module sends a State
+  at least every :data:`REPORT_PERIOD` (25 ms) on its own clock, so a
+  silence of ``s`` seconds is ``s / REPORT_PERIOD`` reports missed in a
+  row.  The host measures the loss rate ``p`` of each module's datagrams
+  from the gaps in their sequence numbers (the last :data:`LOSS_WINDOW`),
+  and :func:`silence_limit` gives the silence after which a live module
+  would have lost all its reports with a chance below :data:`FALSE_ALARM`:
+  never less than ``min_silence`` (0.2 s), never more than
+  ``module_timeout`` (0.35 s, so a dead module stops the fleet within
+  0.5 s).  :meth:`step` raises :class:`ExecutionError` when a module has
+  been silent longer, or when its last pose is older than ``mocap_timeout``
+  (only once the first one has arrived); :meth:`start` waits for the first
+  of each, and fails at once on a module that answered and fell silent.
 * **Connections** (:meth:`connections`) join what the modules report
   (``State.connected``) with where motion capture sees them: face ``f`` of
   module ``a`` is connected to the face of another module reporting it
@@ -55,7 +64,7 @@ import math
 import select
 import socket
 import time as wallclock
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 from smores_cli.core import ExecutionError, Face, InputError, connection_key, id_key
@@ -63,12 +72,32 @@ from smores_cli.core import ExecutionError, Face, InputError, connection_key, id
 from ..fleet import MocapSample, wheel_speeds
 from . import protocol
 
-__all__ = ["HEARTBEAT_PERIOD", "MATE_DISTANCE", "RETRY_PERIOD", "STOP_BURST", "UdpFleet"]
+__all__ = [
+    "FALSE_ALARM",
+    "HEARTBEAT_PERIOD",
+    "LOSS_WINDOW",
+    "MATE_DISTANCE",
+    "MAX_SILENCE",
+    "MIN_SILENCE",
+    "MIN_START_WAIT",
+    "REPORT_PERIOD",
+    "RETRY_PERIOD",
+    "STOP_BURST",
+    "UdpFleet",
+    "measured_loss",
+    "silence_limit",
+]
 
 MATE_DISTANCE = 0.01  # m: two reported-connected faces whose centres are this close are one connection
 RETRY_PERIOD = 0.05  # s between retransmissions of an unacknowledged Connector
 HEARTBEAT_PERIOD = 0.2  # s between Heartbeats to the mocap port (a subscription lasts 2 s)
 STOP_BURST = (5, 0.01)  # Wheel(0, 0) to every module this many times, this many seconds apart
+REPORT_PERIOD = 0.025  # s: a module sends a State at least this often, on its own clock (docs/protocol.md)
+MIN_SILENCE = 0.2  # s: the shortest silence that counts as a dead module, however clean the link
+MAX_SILENCE = 0.35  # s: the longest (module_timeout): + latency, a step and the burst, a dead module stops all in 0.5 s
+FALSE_ALARM = 1e-9  # the chance, per report, that the rule takes a live module for dead (when MAX_SILENCE allows)
+MIN_START_WAIT = 0.5  # s start() waits for the fleet however late it is called after start_since
+LOSS_WINDOW = 256  # sequence numbers of a module's latest datagrams over which its loss rate is measured
 _RESYNC = 0.25  # s: a step this far behind its schedule starts a new one instead of catching up
 _RCVBUF = 1 << 20
 
@@ -82,6 +111,35 @@ class _Pending:
     last: float = -math.inf  # of the latest
     seqs: set = field(default_factory=set)
     refused: bool = False
+
+
+def measured_loss(seqs) -> float:
+    """The loss rate of a sender's datagrams from the sequence numbers that arrived (strictly increasing).
+
+    ``k`` numbers spanning ``n = last - first + 1`` mean ``n - k`` datagrams lost out of ``n``; the estimate
+    is Laplace's ``(n - k + 1) / (n + 2)``, so a short record reads as a poor link (1/2 with none, 1/3 with
+    one) and a long clean one tends to 0.
+    """
+    k = len(seqs)
+    n = seqs[-1] - seqs[0] + 1 if k else 0
+    return (n - k + 1) / (n + 2)
+
+
+def silence_limit(loss: float, min_silence: float = MIN_SILENCE, max_silence: float = MAX_SILENCE) -> float:
+    """Seconds without a State after which a module reporting every :data:`REPORT_PERIOD` counts as dead.
+
+    ``k`` reports in a row are all lost with chance ``loss ** k`` (losses independent); the limit is the
+    least ``k`` with ``loss ** k <= FALSE_ALARM``, times :data:`REPORT_PERIOD`, within
+    ``[min_silence, max_silence]``.  At 30 % loss it is ``max_silence``: 0.35 s, 14 reports, a false alarm
+    chance of ``0.3 ** 14 = 5e-8`` per report.
+    """
+    if loss <= 0.0:
+        misses = 0
+    elif loss >= 1.0:
+        misses = math.inf
+    else:
+        misses = math.ceil(math.log(FALSE_ALARM) / math.log(loss) - 1e-9)
+    return min(float(max_silence), max(float(min_silence), misses * REPORT_PERIOD))
 
 
 def _where(doc, path: str):
@@ -118,13 +176,19 @@ class UdpFleet:
     command_hz : float
         Rate at which Wheel commands go out at least (during :meth:`start` and within long steps), Hz.
     module_timeout : float
-        Seconds without a State from a module before :meth:`step` fails.
+        The longest a module may go without a State before :meth:`step` fails, seconds; sooner on a clean
+        link (:func:`silence_limit` of the module's measured loss rate).
+    min_silence : float
+        The shortest silence that fails a module, however clean its link, seconds.
     mocap_timeout : float
         Seconds without a pose of a module before :meth:`step` fails.
     ack_timeout : float
         Seconds a Connector command may wait for its Ack.
     start_timeout : float
         Seconds :meth:`start` waits for the first State and pose of every module.
+    start_since : float, optional
+        ``time.monotonic()`` from which ``start_timeout`` counts (e.g. when the command began); :meth:`start`
+        then waits at least :data:`MIN_START_WAIT` all the same.  Default: from the call of :meth:`start`.
     bind : str
         Local address of the host socket (its port is ephemeral).
 
@@ -135,8 +199,9 @@ class UdpFleet:
     """
 
     def __init__(self, fleet_doc: dict, key: bytes | None = None, module_width: float = 0.08,
-                 command_hz: float = 40.0, module_timeout: float = 0.3, mocap_timeout: float = 0.2,
-                 ack_timeout: float = 1.0, start_timeout: float = 5.0, bind: str = "0.0.0.0"):
+                 command_hz: float = 40.0, module_timeout: float = MAX_SILENCE, mocap_timeout: float = 0.2,
+                 ack_timeout: float = 1.0, start_timeout: float = 5.0, bind: str = "0.0.0.0",
+                 min_silence: float = MIN_SILENCE, start_since: float | None = None):
         if not isinstance(fleet_doc, dict) or not isinstance(fleet_doc.get("modules"), dict) \
                 or not fleet_doc["modules"]:
             raise InputError("the fleet document needs a non-empty modules mapping", field="modules",
@@ -159,6 +224,8 @@ class UdpFleet:
         self.width = float(module_width)
         self.command_period = 1.0 / command_hz
         self.module_timeout = float(module_timeout)
+        self.min_silence = min(float(min_silence), self.module_timeout)
+        self.start_since = start_since
         self.mocap_timeout = float(mocap_timeout)
         self.ack_timeout = float(ack_timeout)
         self.start_timeout = float(start_timeout)
@@ -168,6 +235,7 @@ class UdpFleet:
         self._seq: Counter = Counter()  # destination -> last seq sent
         self._cmd = {m: (0.0, 0.0) for m in self._ids}
         self._states: dict = {}  # id -> (State, monotonic arrival)
+        self._heard = {m: deque(maxlen=LOSS_WINDOW) for m in self._ids}  # id -> latest seqs accepted from it
         self._poses: dict = {}  # id -> (x, y, theta, monotonic arrival)
         self._pending: dict = {}  # (id, Face) -> _Pending
         self._sock = None
@@ -273,7 +341,8 @@ class UdpFleet:
         Raises
         ------
         ExecutionError
-            Not every module reported a State and was seen by motion capture within ``start_timeout``.
+            Not every module reported a State and was seen by motion capture within ``start_timeout`` (of
+            ``start_since``), or one that did fell silent (the liveness rule of :meth:`step`).
         """
         if self._started:
             return
@@ -287,7 +356,11 @@ class UdpFleet:
                 sock.close()
                 raise ExecutionError(f"cannot open the host socket on {self.bind}: {exc.strerror or exc}") from None
             self._sock = sock
-        until = wallclock.monotonic() + self.start_timeout
+        now = wallclock.monotonic()
+        if self.start_since is None:
+            until = now + self.start_timeout
+        else:
+            until = max(self.start_since + self.start_timeout, now + MIN_START_WAIT)
         while True:
             now = wallclock.monotonic()
             if now - self._last_wheels >= self.command_period:
@@ -298,6 +371,7 @@ class UdpFleet:
             if now >= until:
                 raise ExecutionError(self._silent_message())
             self._receive(min(until, now + self.command_period))
+            self._check(wallclock.monotonic())  # a module that answered and fell silent: the fleet is not coming up
         self._t0 = self._last_end = wallclock.monotonic()
         self._started = True
 
@@ -327,6 +401,10 @@ class UdpFleet:
     def stats(self) -> dict:
         """``{"dropped": Counter(reason -> n), "accepted": n}`` of everything received."""
         return {"dropped": self._inbox.dropped + self._dropped, "accepted": self._inbox.accepted}
+
+    def loss(self) -> dict:
+        """``id -> float``: the measured loss rate of each module's datagrams (:func:`measured_loss`)."""
+        return {m: measured_loss(self._heard[m]) for m in self._ids}
 
     def states(self) -> dict:
         """``id -> protocol.State``: the latest State of every module that reported one (battery, DOFs...)."""
@@ -412,6 +490,8 @@ class UdpFleet:
                     self._poses[m] = (r.x, r.y, r.theta, now)
             return
         m = self._by_name.get(msg.module)
+        if m is not None:
+            self._heard[m].append(msg.seq)  # every datagram a module sends counts towards its loss rate
         if isinstance(body, protocol.Heartbeat):  # a module's (or the bridge's) sign of life: States say more
             pass
         elif m is None:
@@ -440,18 +520,25 @@ class UdpFleet:
             elif now - p.first > self.ack_timeout:
                 problems.append(f"module {m} did not acknowledge the command to {what} within "
                                 f"{self.ack_timeout:g} s ({len(p.seqs)} tries)")
+        silent = []
         for m in self._ids:
-            if m in self._states and now - self._states[m][1] > self.module_timeout:
-                problems.append(f"module {m} stopped answering: no state report for {now - self._states[m][1]:.2f} s")
-        for m in self._ids:
-            if m in self._poses and now - self._poses[m][3] > self.mocap_timeout:
-                problems.append(f"motion capture lost module {m} for {now - self._poses[m][3]:.2f} s")
+            if m not in self._states:
+                continue
+            silence, loss = now - self._states[m][1], measured_loss(self._heard[m])
+            if silence > silence_limit(loss, self.min_silence, self.module_timeout):
+                silent.append(f"module {m} stopped answering: no state report for {silence:.2f} s "
+                              f"({int(silence / REPORT_PERIOD)} reports missed, {100 * loss:.0f} % of its "
+                              f"datagrams lost)")
+        lost = [f"motion capture lost module {m} for {now - self._poses[m][3]:.2f} s" for m in self._ids
+                if m in self._poses and now - self._poses[m][3] > self.mocap_timeout]
+        problems += _first_and_count(silent, "stopped answering") + _first_and_count(lost, "lost by motion capture")
         if problems:
             for key in [k for k, p in self._pending.items() if p.refused or now - p.first > self.ack_timeout]:
                 del self._pending[key]  # reported once
             raise ExecutionError("; ".join(problems))
 
     def _silent_message(self) -> str:
+        """Why :meth:`start` gave up: which modules never reported, which were never seen."""
         no_state = [str(m) for m in self._ids if m not in self._states]
         no_pose = [str(m) for m in self._ids if m not in self._poses]
         parts = []
@@ -460,3 +547,10 @@ class UdpFleet:
         if no_pose:
             parts.append(f"no motion capture pose of module{'s' if len(no_pose) > 1 else ''} {', '.join(no_pose)}")
         return f"the fleet did not come up within {self.start_timeout:g} s: " + "; ".join(parts)
+
+
+def _first_and_count(problems: list, what: str) -> list:
+    """The first of several modules' problems in full, the others counted (a dead fleet is one line)."""
+    if len(problems) <= 1:
+        return problems
+    return [problems[0], f"{len(problems) - 1} more module{'s' if len(problems) > 2 else ''} {what}"]
