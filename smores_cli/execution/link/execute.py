@@ -4,12 +4,24 @@ Builds :class:`smores_cli.execution.link.udp_fleet.UdpFleet` from a fleet file (
 module and the motion-capture stream listen, ``docs/protocol.md``), waits for
 every module and its pose, and hands it to
 :func:`smores_cli.execution.session.run_session`: the same executive and the same MCAP
-channels as ``smores simulate``.  Whatever ends the run (success, a failed
-action, a module that stops answering, lost poses, Ctrl-C), the modules get
-the stop burst and the log is finalised.
+channels as ``smores simulate``.  The log is opened before the fleet is
+asked to come up, so whatever ends the run (success, a failed action, a
+fleet that does not come up or falls silent while coming up, a module that
+stops answering, lost poses, Ctrl-C), the modules get the stop burst and the
+log is finalised with the failure in it.
+
+Start-up has a budget of :data:`START_TIMEOUT` (4.5 s) counted from when
+the command began, imports and file loading included, so that ``smores
+execute`` has stopped the modules, finalised the log and exited within 5 s of
+its launch when the fleet does not come up (it waits at least
+:data:`~smores_cli.execution.link.udp_fleet.MIN_START_WAIT` once its socket
+is open), and at once on a module that answered and fell silent.
 """
 
 from __future__ import annotations
+
+import os
+import time
 
 from smores_cli.core import InputError, id_key
 from smores_cli.io import read_initial_connections
@@ -18,11 +30,26 @@ from ..executive import require_routes
 from ..fleet import start_poses
 from ..session import run_session
 
-__all__ = ["execute_on_fleet"]
+__all__ = ["START_TIMEOUT", "execute_on_fleet", "process_started"]
+
+START_TIMEOUT = 4.5  # s from the command's start until every module has answered and been seen (exit within 5 s)
+
+
+def process_started() -> float | None:
+    """``time.monotonic()`` when this process started (Linux ``/proc``), or ``None`` where that is unknown."""
+    try:
+        with open("/proc/self/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+        started = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22, starttime: clock ticks after boot
+        age = time.clock_gettime(time.CLOCK_BOOTTIME) - started
+    except (OSError, IndexError, ValueError, AttributeError):
+        return None
+    return time.monotonic() - age if age >= 0.0 else None
 
 
 def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None = None, log_path=None,
-                     max_time: float | None = None, progress=None, fleet_file: str | None = None) -> dict:
+                     max_time: float | None = None, progress=None, fleet_file: str | None = None,
+                     started: float | None = None) -> dict:
     """Run ``plan`` on the fleet of ``fleet_doc``; return its ``smores.report/1`` document (``world: "udp"``).
 
     ``plan``, ``plan_doc``, ``max_time`` (wall seconds), ``log_path`` and
@@ -36,13 +63,17 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         Shared key: every datagram is signed (HMAC-SHA256) and unsigned ones are refused.
     fleet_file : str, optional
         The fleet file's name, for error messages.
+    started : float, optional
+        ``time.monotonic()`` when the command began: the fleet must be up :data:`START_TIMEOUT` after it.
+        Default: when this process started if that is less than :data:`START_TIMEOUT` ago (a command-line
+        run), else now (a caller in a long-lived process).
 
     Raises
     ------
     InputError
         If the fleet lacks a module or helper of the plan.
     ExecutionError
-        If the fleet does not come up (modules silent, no poses).
+        If the fleet does not come up (modules silent, no poses), logged first.
     """
     from .udp_fleet import UdpFleet
 
@@ -55,6 +86,14 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
                          expected=f"every module and helper of the plan ({len(need)})")
     width = plan.assignment.unfolding.topology.module_width
     initial, undock = read_initial_connections(plan_doc)  # a reconfiguration: the modules start connected
-    with UdpFleet(fleet_doc, key=key, module_width=width) as fleet:
+    if started is None:
+        started = process_started()
+        if started is None or time.monotonic() - started >= START_TIMEOUT:
+            started = time.monotonic()
+    fleet = UdpFleet(fleet_doc, key=key, module_width=width, start_timeout=START_TIMEOUT, start_since=started)
+    try:
         return run_session(plan, plan_doc, fleet, world="udp", log_path=log_path, max_time=max_time,
-                           progress=progress, initial=initial, undock=undock)
+                           progress=progress, initial=initial, undock=undock, start=fleet.start)
+    finally:
+        fleet.stop()
+        fleet.close()
