@@ -236,7 +236,8 @@ def _check_extent(xy: np.ndarray, ids: list, w: float) -> None:
     limit = MAX_FLOOR_EXTENT * w
     if span.max() <= limit:
         return
-    far = int(np.argmax(np.abs(xy - np.median(xy, axis=0)).max(axis=1)))
+    out = np.abs(xy - np.median(xy, axis=0)).max(axis=1)
+    far = len(out) - 1 - int(np.argmax(out[::-1]))  # the last of equals: with two, the one listed second
     group, m = ids[far]
     raise _poses_error(f"the floor spans {span.max():.1f} m along {'xy'[int(np.argmax(span))]}, more than "
                        f"{MAX_FLOOR_EXTENT} module widths ({limit:g} m); {m!r} stands farthest out",

@@ -1,0 +1,337 @@
+"""Hostile files through the real console script (issue 16, "Files"): every case is one clear line.
+
+Each case is a file a hostile (or careless) user could hand to a command:
+numbers too large or too small for their field, an alias bomb, nesting
+200,000 levels deep, a device instead of a file, counts in the billions, a
+module a kilometre away, ids too long for the protocol, ids that clash, duplicate
+JSON keys, a seed of 10^120, a NaN heading, a CSV with ``1e400``.  The
+contract (``tests/test_cli.py``): exit 1, nothing on stdout, exactly one line
+on stderr naming the file (and line and field where there is one), no
+traceback, no output file, and no more time than a normal run (the
+subprocess timeouts are hang guards only, far above the normal seconds).
+
+All the invocations are launched at once by the module fixture, as in
+``tests/test_cli.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .test_cli import ENV, EXAMPLES, PAIR, POSES, SMORES, Result, assert_error, assert_no_output_file, interruptible
+
+HANG_GUARD = 600  # s: every case here takes seconds; this only stops a hang from stopping the suite
+
+BOMB = "a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
+    f"{n}: &{n} [{', '.join([f'*{p}'] * 9)}]\n" for p, n in zip("abcdefgh", "bcdefghi"))
+"""The billion laughs: 9^9 strings from 10 lines."""
+
+DEEP_JSON = "[" * 200_000 + "]" * 200_000
+DEEP_YAML = "modules: " + "[" * 200_000 + "]" * 200_000 + "\n"
+HUGE = "1" + "0" * 400  # an integer too large for a float
+LONG_ID = "m" * 100  # the protocol's ids are at most 64 bytes
+EXPERIMENT_INSTANCE = "instances:\n  - {name: a, topology: t.yaml, poses: p.yaml}\n"
+
+
+def run(args, folder: Path, stdin: str | None = None) -> Result:
+    p = subprocess.run([str(SMORES), *map(str, args)], check=False, cwd=folder, capture_output=True, env=ENV,
+                       input=None if stdin is None else stdin.encode(), timeout=HANG_GUARD)
+    return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
+
+
+def _write(folder: Path, files: dict) -> Path:
+    for name, text in files.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_text(text, encoding="utf-8")
+    return folder
+
+
+@dataclass(frozen=True)
+class Bad:
+    """``smores ARGS`` in a folder of ``files`` is one error line starting ``where: field:`` saying ``says``."""
+
+    id: str
+    args: tuple
+    files: dict
+    where: str
+    field: str | None
+    says: tuple = ()
+    output: bool = True  # add ``-o out.json`` and check it is never created
+
+
+def _poses_with(old: str, new: str) -> str:
+    assert old in POSES
+    return POSES.replace(old, new)
+
+
+def _topology_with(extra: str) -> str:
+    return PAIR + extra
+
+
+PLAN_ARGS = ("plan", "t.yaml", "p.yaml", "--no-routes")
+
+NUMBERS = [
+    Bad("width-400-digits", ("validate", "t.yaml"), {"t.yaml": _topology_with(f"module_width: {HUGE}\n")},
+        "t.yaml:5", "module_width", ("an integer of 401 digits is out of range", "from 0.001 to 10")),
+    Bad("x-400-digits", PLAN_ARGS, {"t.yaml": PAIR, "p.yaml": _poses_with("x: 0.3", f"x: {HUGE}")},
+        "p.yaml:3", "modules.b.x", ("an integer of 401 digits is out of range", "from -1000 to 1000")),
+    Bad("x-1e300", PLAN_ARGS, {"t.yaml": PAIR, "p.yaml": _poses_with("x: 0.3", "x: 1.0e+300")},
+        "p.yaml:3", "modules.b.x", ("1e+300 is out of range", "from -1000 to 1000")),
+    Bad("width-1e-300", PLAN_ARGS, {"t.yaml": _topology_with("module_width: 1.0e-300\n"), "p.yaml": POSES},
+        "t.yaml:5", "module_width", ("1e-300 is out of range", "from 0.001 to 10")),
+    Bad("x-minus-2-63", PLAN_ARGS, {"t.yaml": PAIR, "p.yaml": _poses_with("x: 0.3", f"x: {-2**63}")},
+        "p.yaml:3", "modules.b.x", (f"{-2**63} is out of range",)),
+    Bad("heading-1e17", PLAN_ARGS, {"t.yaml": PAIR, "p.yaml": _poses_with("x: 0.3, y: 0.0, theta: 0.0",
+                                                                          "x: 0.3, y: 0.0, theta: 1.0e+17")},
+        "p.yaml:3", "modules.b.theta", ("1e+17 is out of range", "radians")),
+    Bad("json-1e400", ("assign", "u.json", "--poses", "p.yaml"), {"p.yaml": POSES}, "u.json", "module_width",
+        ("inf is not a finite number",)),  # u.json: an unfolded document with module_width 1e400
+    Bad("json-1e400-unchecked-field", ("sequence", "plan.json"), {}, "plan.json", "assignment_cost",
+        ("inf is not a finite number",)),
+    Bad("far-module", ("plan", "t.yaml", "p.yaml"), {"t.yaml": PAIR, "p.yaml": _poses_with("x: 0.3", "x: 1000.0")},
+        "p.yaml:3", "modules.b", ("the floor spans 1000.0 m", "1000 module widths (80 m)")),
+]
+
+SHAPES = [
+    *[Bad(f"bomb-{cmd}", (cmd, "bomb.yaml"), {"bomb.yaml": BOMB}, "bomb.yaml:5", None, ("YAML aliases",), output=o)
+      for cmd, o in (("validate", True), ("root", True), ("unfold", True))],
+    Bad("bomb-assign-poses", ("assign", "u.json", "--poses", "bomb.yaml"), {"bomb.yaml": BOMB}, "bomb.yaml:5", None,
+        ("YAML aliases",)),
+    Bad("bomb-plan-topology", ("plan", "bomb.yaml", "p.yaml"), {"bomb.yaml": BOMB, "p.yaml": POSES}, "bomb.yaml:5",
+        None, ("YAML aliases",)),
+    Bad("bomb-plan-poses", ("plan", "t.yaml", "bomb.yaml"), {"bomb.yaml": BOMB, "t.yaml": PAIR}, "bomb.yaml:5", None,
+        ("YAML aliases",)),
+    Bad("bomb-generate-poses", ("generate", "poses", "bomb.yaml", "--spread", "1", "--min-gap", "0", "--seed", "0"),
+        {"bomb.yaml": BOMB}, "bomb.yaml:5", None, ("YAML aliases",)),
+    Bad("bomb-execute-fleet", ("execute", "plan.json", "--fleet", "bomb.yaml"), {"bomb.yaml": BOMB}, "bomb.yaml:5",
+        None, ("YAML aliases",)),
+    Bad("bomb-emulate", ("emulate", "bomb.yaml", "--fleet-out", "out.json"), {"bomb.yaml": BOMB}, "bomb.yaml:5",
+        None, ("YAML aliases",), output=False),
+    Bad("bomb-batch", ("batch", "bomb.yaml", "-o", "out"), {"bomb.yaml": BOMB}, "bomb.yaml:5", None,
+        ("YAML aliases",), output=False),
+    Bad("deep-json", ("summary", "deep.json"), {"deep.json": DEEP_JSON}, "deep.json", None,
+        ("nests deeper than 64 levels",), output=False),
+    Bad("deep-json-sequence", ("sequence", "deep.json"), {"deep.json": DEEP_JSON}, "deep.json", None,
+        ("nests deeper than 64 levels",)),
+    Bad("deep-yaml", ("validate", "deep.yaml"), {"deep.yaml": DEEP_YAML}, "deep.yaml:1", None, ("nesting",)),
+    Bad("nested-65", ("validate", "t.yaml"), {"t.yaml": "modules: " + "[" * 65 + "]" * 65 + "\n"}, "t.yaml:1", None,
+        ("nests deeper than 64 levels",)),
+    Bad("device", ("validate", "/dev/zero"), {}, "/dev/zero", None, ("not a regular file",)),
+    Bad("too-large", ("validate", "t.yaml"), {"t.yaml": PAIR + ("# padding\n" * (17 * 2**20 // 10))}, "t.yaml", None,
+        ("larger than 16 MiB",)),
+    Bad("batch-million-modules", ("batch", "e.yaml", "-o", "out"),
+        {"e.yaml": "instances:\n  - {name: a, generate: {modules: 1000000}}\n"}, "e.yaml:2",
+        "instances[0].generate.modules", ("1000000 is out of range", "from 1 to 10000"), output=False),
+    Bad("batch-billion-seeds", ("batch", "e.yaml", "-o", "out"),
+        {"e.yaml": "seeds: {count: 1000000000}\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds.count",
+        ("1000000000 is out of range",), output=False),
+    Bad("batch-too-many-runs", ("batch", "e.yaml", "-o", "out"),
+        {"e.yaml": "seeds: {count: 10000}\nmodes: [paper, pipelined]\n"
+                   "instances:\n  - {name: a, generate: {modules: [1, 2, 3, 4, 5, 6]}}\n"}, "e.yaml:4",
+        "instances[0]", ("more than 100000 runs",), output=False),
+    Bad("batch-seed-10-120", ("batch", "e.yaml", "-o", "out"),
+        {"e.yaml": f"seeds: [{10**120}]\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds[0]",
+        ("an integer of 121 digits is out of range", "from 0 to 4294967295"), output=False),
+]
+
+IDS = [
+    Bad("long-topology-id", ("validate", "t.yaml"), {"t.yaml": PAIR.replace("[0, 1]", f"[0, {LONG_ID}]")
+                                                      .replace("b: 1,", f"b: {LONG_ID},")},
+        "t.yaml:2", "modules[1]", ("is 100 bytes long", "1 to 64 bytes")),
+    Bad("long-helper-id", PLAN_ARGS, {"t.yaml": PAIR, "p.yaml": POSES + f"helpers:\n  {LONG_ID}: {{x: 1, y: 1, theta: 0}}\n"},
+        "p.yaml:5", f"helpers.{LONG_ID}", ("is 100 bytes long",)),
+    Bad("long-fleet-id", ("execute", "plan.json", "--fleet", "f.yaml"),
+        {"f.yaml": f"modules:\n  {LONG_ID}: {{host: 127.0.0.1, port: 9}}\nmocap: {{host: 127.0.0.1, port: 9}}\n"},
+        "f.yaml:2", f"modules.{LONG_ID}", ("is 100 bytes long",)),
+    Bad("long-plan-id", ("check", "long.json"), {}, "long.json", "initial.modules[0].id", ("is 100 bytes long",),
+        output=False),  # long.json: the routed plan with a module renamed
+    Bad("clash-plan", ("plan", "t.yaml", "p.yaml"),
+        {"t.yaml": PAIR, "p.yaml": "modules:\n  6: {x: 0, y: 0, theta: 0}\n  '6': {x: 1, y: 0, theta: 0}\n"},
+        "p.yaml:3", "modules.6", ("module id '6' clashes with module id 6",)),
+    Bad("clash-emulate", ("emulate", "p.yaml", "--fleet-out", "out.json"),
+        {"p.yaml": "modules:\n  6: {x: 0, y: 0, theta: 0}\n  '6': {x: 1, y: 0, theta: 0}\n"},
+        "p.yaml:3", "modules.6", ("module id '6' clashes with module id 6",), output=False),
+    Bad("json-duplicate-key", ("summary", "dup.json"), {}, "dup.json", None, ("key 'name' is given twice",),
+        output=False),
+]
+
+EMULATOR_AND_PLOTS = [
+    Bad("nan-heading-emulate", ("emulate", "p.yaml", "--fleet-out", "out.json"),
+        {"p.yaml": _poses_with("theta: 0.0}\n  b", "theta: .nan}\n  b")}, "p.yaml:2", "modules.a.theta",
+        ("nan is not a finite number",), output=False),
+    Bad("csv-1e400", ("plot", "sub/r.csv", "--kind", "makespan", "-o", "out.png"), {}, "sub/r.csv:2", "makespan",
+        ("inf is not a finite number",), output=False),
+    Bad("csv-no-rows-names-its-path", ("plot", "sub/mine.csv", "-o", "out.png"), {}, "sub/mine.csv", None,
+        ("nothing to plot",), output=False),
+]
+
+BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS
+assert len({b.id for b in BAD}) == len(BAD)
+
+CSV_HEADER = ("run_id,instance,n,helpers,poses,seed,mode,run,pose_noise,heading_noise,success,groups,actions,"
+              "planned_makespan,makespan,docked,retries,planning_time,wall_time,realtime_factor,error,message\n")
+
+
+def _csv_files(folder: Path) -> None:
+    row = "a/s0-paper,a,2,0,file,0,paper,plan,0.0,0.0,true,1,1,12.5,1e400,,,0.01,0.02,,,\n"
+    _write(folder, {"sub/r.csv": CSV_HEADER + row, "sub/mine.csv": CSV_HEADER})
+
+
+def _plan_text(plan) -> str:
+    made = plan.result()
+    assert made.rc == 0, made.err
+    return made.out
+
+
+def _unfolded(folder: Path, width: str = "0.08") -> None:
+    made = run(["unfold", "t.yaml"], _write(folder, {"t.yaml": PAIR}))
+    assert made.rc == 0, made.err
+    doc = made.out.replace('"module_width": 0.08', f'"module_width": {width}')
+    (folder / "u.json").write_text(doc, encoding="utf-8")
+
+
+def _renamed_module(plan_text: str) -> str:
+    """The plan with its first module's floor id too long for the protocol."""
+    doc = json.loads(plan_text)
+    doc["initial"]["modules"][0]["id"] = LONG_ID
+    return json.dumps(doc)
+
+
+# files made from the plan (the routed mobile-manipulator) or by smores itself, per case
+DERIVED = {
+    "json-1e400": lambda folder, plan: _unfolded(folder, "1e400"),
+    "bomb-assign-poses": lambda folder, plan: _unfolded(folder),
+    "json-1e400-unchecked-field": lambda folder, plan: _write(folder, {"plan.json": re.sub(
+        r'"assignment_cost": [^,\n]+', '"assignment_cost": 1e400', _plan_text(plan), count=1)}),
+    "bomb-execute-fleet": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
+    "long-fleet-id": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
+    "long-plan-id": lambda folder, plan: _write(folder, {"long.json": _renamed_module(_plan_text(plan))}),
+    "json-duplicate-key": lambda folder, plan: _write(folder, {"dup.json": _plan_text(plan).replace(
+        '{\n  "format"', '{\n  "name": "x",\n  "format"', 1)}),
+    "csv-1e400": lambda folder, plan: _csv_files(folder),
+    "csv-no-rows-names-its-path": lambda folder, plan: _csv_files(folder),
+}
+
+
+def _bad(case: Bad, folder: Path, plan) -> Result:
+    _write(folder, case.files)
+    if case.id in DERIVED:
+        DERIVED[case.id](folder, plan)
+    args = case.args + (("-o", "out.json") if case.output and "-o" not in case.args else ())
+    return run(args, folder)
+
+
+MM = EXAMPLES / "mobile-manipulator"
+
+
+@pytest.fixture(scope="module")
+def jobs(tmp_path_factory):
+    """Launch every invocation of this module at once; ``jobs[name].result()`` waits for one."""
+    pool = ThreadPoolExecutor(max_workers=(os.cpu_count() or 2) + 2)
+    futures = {}
+    plan = futures["plan"] = pool.submit(run, ["plan", MM / "topology.yaml", MM / "poses.yaml"], MM)
+    for case in BAD:
+        futures[case.id] = pool.submit(_bad, case, tmp_path_factory.mktemp(case.id), plan)
+    yield futures
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.mark.parametrize("case", BAD, ids=[b.id for b in BAD])
+def test_hostile_input_is_one_clear_line(jobs, case):
+    r = jobs[case.id].result()
+    assert_error(r, case.where, case.field, *case.says)
+    if case.output:
+        assert_no_output_file(r.folder)
+    assert not (r.folder / "out").exists(), "a batch refused at load writes no results folder"
+
+
+def test_the_same_id_rule_and_message_in_plan_and_emulate(jobs):
+    plan, emulate = (jobs[k].result().err.split(": ", 3)[-1] for k in ("clash-plan", "clash-emulate"))
+    assert plan == emulate
+
+
+def test_headings_are_wrapped_at_load(tmp_path):
+    poses = _poses_with("x: 0.3, y: 0.0, theta: 0.0", "x: 0.3, y: 0.0, theta: 7.5")
+    r = run(["plan", "t.yaml", "p.yaml", "--no-routes"], _write(tmp_path, {"t.yaml": PAIR, "p.yaml": poses}))
+    assert r.rc == 0, r.err
+    theta = {m["id"]: m["theta"] for m in json.loads(r.raw)["initial"]["modules"]}["b"]
+    assert -math.pi < theta <= math.pi and math.isclose(theta, 7.5 - 2 * math.pi)
+
+
+def test_a_device_in_an_experiment_fails_its_runs_not_the_machine(tmp_path):
+    _write(tmp_path, {"e.yaml": "routes: false\ninstances:\n  - {name: a, topology: /dev/zero, poses: p.yaml}\n",
+                      "p.yaml": POSES})
+    r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
+    assert r.rc == 0 and "Traceback" not in r.err, r.err
+    [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
+    assert row["success"] == "false" and "/dev/zero" in row["message"] and "not a regular file" in row["message"]
+
+
+def test_a_failing_batch_leaves_whole_run_folders_and_no_stale_table(tmp_path):
+    first = "routes: false\ninstances:\n  - {name: a, topology: t.yaml, poses: p.yaml}\n"
+    _write(tmp_path, {"e.yaml": first, "t.yaml": PAIR, "p.yaml": POSES})
+    r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
+    assert r.rc == 0, r.err
+    assert (tmp_path / "out" / "results.csv").exists()
+    (tmp_path / "e.yaml").write_text(first + "  - {name: b, topology: t.yaml, poses: p.yaml}\n")
+    (tmp_path / "out" / "b").write_text("a file where run b's folder must go\n")
+    r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
+    assert_error(r, "out/b/s0-unrouted", "--output", "cannot write the run's folder")
+    out = tmp_path / "out"
+    assert not (out / "results.csv").exists() and not (out / "summary.md").exists()
+    assert (out / "a" / "s0-unrouted" / "row.json").exists()
+    assert not [p for p in out.rglob(".*") if p.name.endswith(".tmp")], "no temporary folder is left"
+
+
+def test_emulate_removes_its_fleet_file_when_it_stops(tmp_path):
+    _write(tmp_path, {"p.yaml": POSES})
+    proc = subprocess.Popen([str(SMORES), "emulate", "p.yaml", "--fleet-out", "fleet.yaml"], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default in the child
+    try:
+        deadline = time.monotonic() + HANG_GUARD
+        while not (tmp_path / "fleet.yaml").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (tmp_path / "fleet.yaml").exists(), proc.communicate(timeout=10)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=HANG_GUARD)
+    assert proc.returncode == 0, err
+    assert not (tmp_path / "fleet.yaml").exists(), "a fleet file outlived its fleet"
+
+
+def test_execute_names_the_fleet_file_when_the_fleet_is_not_up(jobs, tmp_path):
+    plan = jobs["plan"].result()
+    assert plan.rc == 0, plan.err
+    doc = json.loads(plan.raw)
+    ids = [m["id"] for m in doc["initial"]["modules"] + doc["initial"]["helpers"]]
+    fleet = {"modules": {m: {"host": "127.0.0.1", "port": 9} for m in ids}, "mocap": {"host": "127.0.0.1", "port": 9}}
+    _write(tmp_path, {"plan.json": plan.out, "fleet.yaml": yaml.safe_dump(fleet)})
+    r = run(["execute", "plan.json", "--fleet", "fleet.yaml", "-o", "report.json"], tmp_path)
+    assert_error(r, "fleet.yaml", None, "did not come up")
+
+
+def test_timeline_of_a_run_cut_short_by_max_time(jobs, tmp_path):
+    plan = jobs["plan"].result()
+    assert plan.rc == 0, plan.err
+    _write(tmp_path, {"plan.json": plan.out})
+    sim = run(["simulate", "plan.json", "--max-time", "5", "--log", "run.mcap", "-o", "report.json"], tmp_path)
+    assert sim.rc == 1 and "--max-time" in sim.err, sim.err
+    assert any(a["start"] is None for a in json.loads((tmp_path / "report.json").read_text())["actions"])
+    r = run(["plot", "run.mcap", "--kind", "timeline", "-o", "timeline.png"], tmp_path)
+    assert r.rc == 0 and r.err == "", r.err
+    assert (tmp_path / "timeline.png").read_bytes().startswith(b"\x89PNG")
