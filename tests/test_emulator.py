@@ -20,7 +20,7 @@ from smores_cli.core.errors import ExecutionError
 from smores_cli.core.geometry import Face
 from smores_cli.execution.fleet import wheel_speeds
 from smores_cli.execution.link import protocol
-from smores_cli.execution.link.emulator import WATCHDOG, Emulator, serve
+from smores_cli.execution.link.emulator import HEARTBEAT_PERIOD, STATE_PERIOD, WATCHDOG, Emulator, serve
 
 FACING = {1: (0.0, 0.0, 0.0), 2: (0.082, 0.002, math.pi)}  # TOP faces 2 mm apart, inside the acceptance
 KEY = b"emulator test key"
@@ -273,6 +273,24 @@ def test_new_host_session_is_accepted(client):
             assert states and states[0].last_seq == 1
         finally:
             other.close()
+
+
+def test_a_module_reports_on_its_own_clock(client):
+    """With no command at all (a Heartbeat only tells it where the host is), a module sends a State every
+    STATE_PERIOD (25 ms) and a Heartbeat every HEARTBEAT_PERIOD (0.2 s), both on its clock: 8 States a
+    Heartbeat, whatever the speed of the machine (the old rule, every 100 ms, gave 2)."""
+    assert STATE_PERIOD == 0.025 and HEARTBEAT_PERIOD == 0.2
+    with Emulator({1: (0.0, 0.0, 0.0)}) as emu:
+        client.send(1, protocol.Heartbeat(0.0), port_of(emu.fleet_doc, 1))
+        got = []
+        deadline = time.monotonic() + 60  # a hang guard
+        while sum(isinstance(d.body, protocol.Heartbeat) for d in got) < 6:
+            assert time.monotonic() < deadline
+            got += client.replies(0.1)
+    beats = [i for i, d in enumerate(got) if isinstance(d.body, protocol.Heartbeat)]
+    states = sum(isinstance(d.body, protocol.State) for d in got[beats[0]:beats[-1]])
+    assert all(isinstance(d.body, (protocol.State, protocol.Heartbeat)) for d in got)
+    assert states / (len(beats) - 1) >= 6  # 8 but for ticks of a busy machine caught up in one
 
 
 def test_mocap_subscription(client):
