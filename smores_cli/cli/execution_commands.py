@@ -13,12 +13,20 @@ from pathlib import Path
 import click
 
 from smores_cli.core import ExecutionError, InputError, SmoresError, check_poses
+from smores_cli.io import check_key_file, load_fleet, load_json, load_poses
 from smores_cli.io import documents as docs
-from smores_cli.io import load_fleet, load_json, load_poses
 
 from .common import MODULE_WIDTH, Progress, call_core, emit, input_path, output_option
 
 __all__ = ["emulate", "execute", "plot", "simulate"]
+
+
+def _key(key_file, read_key):
+    """The shared key of ``--key-file`` (None without one); a device or a huge file is refused unread."""
+    if key_file is None:
+        return None
+    check_key_file(key_file)
+    return read_key(key_file)
 
 
 @click.command()
@@ -97,7 +105,7 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
         floor, src = load_poses(poses_file)
     call_core(check_poses, floor, module_width, sources={"poses": src})  # plan's rule: ids, spacing, overlaps
     poses = floor_poses(floor)
-    key = read_key(key_file) if key_file else None
+    key = _key(key_file, read_key)
     serve(poses, floor.helpers.ids, fleet_out=fleet_out, state_out=state_out, bind=bind, base_port=base_port,
           loss=loss, latency=latency, seed=seed, key=key, module_width=module_width, connections=connections)
 
@@ -124,7 +132,7 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
     doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
     plan = call_core(docs.read_plan, doc, sources={"topology": src})
     fleet_doc, fsrc = load_fleet(fleet_file)
-    key = read_key(key_file) if key_file else None
+    key = _key(key_file, read_key)
     with Progress("executing") as progress:
         try:
             report = call_core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,

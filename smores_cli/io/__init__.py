@@ -15,8 +15,8 @@ Imports only :mod:`smores_cli.core`; the core never imports this.
 from smores_cli._exports import lazy_exports
 
 _NAMES = {
-    **dict.fromkeys(["read_text", "load_topology", "load_poses", "load_json", "load_fleet", "DEFAULT_MODULE_WIDTH"],
-                    "files"),
+    **dict.fromkeys(["read_text", "load_topology", "load_poses", "load_json", "load_fleet", "DEFAULT_MODULE_WIDTH",
+                     "check_key_file"], "files"),
     **dict.fromkeys(["dumps", "write_text"], "output"),
     **dict.fromkeys(["topology_yaml", "poses_yaml"], "instances"),
     "summary_text": "summary",

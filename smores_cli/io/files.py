@@ -17,8 +17,8 @@ from .limits import MAX_DEPTH, MAX_DOCUMENT_BYTES, MAX_TEXT_BYTES, check_values,
 from .schemas import check
 from .yaml_source import Source, field_path, parse_yaml
 
-__all__ = ["DEFAULT_MODULE_WIDTH", "load_fleet", "load_json", "load_poses", "load_topology", "read_text",
-           "wrap_heading"]
+__all__ = ["DEFAULT_MODULE_WIDTH", "check_key_file", "load_fleet", "load_json", "load_poses", "load_topology",
+           "read_text", "wrap_heading"]
 
 DEFAULT_MODULE_WIDTH = 0.08
 """w, metres: an SMORES-EP module is an 80 mm cube (Sec. 3)."""
@@ -61,6 +61,28 @@ def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[str, str]:
         raise InputError("is a directory, not a file", file=name) from None
     except (OSError, ValueError) as exc:  # ValueError: a path with a NUL byte
         raise InputError(f"cannot read: {getattr(exc, 'strerror', None) or exc}", file=name) from None
+
+
+def check_key_file(path: str, limit: int = 4096) -> None:
+    """Refuse a key file that cannot be a key: a device or folder, or a regular file over ``limit`` bytes.
+
+    Raises
+    ------
+    InputError
+        Naming the file (a missing or unreadable one is left to the reader of the key).
+    """
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError):
+        return
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError("is a directory, not a file", file=path, expected="a file holding the shared key")
+    if not (stat.S_ISREG(info.st_mode) or stat.S_ISFIFO(info.st_mode)):
+        raise InputError("not a regular file (a device or socket)", file=path,
+                         expected="a file holding the shared key")
+    if stat.S_ISREG(info.st_mode) and info.st_size > limit:
+        raise InputError(f"the key file is larger than {size_text(limit)}", file=path,
+                         expected="a file holding the shared key")
 
 
 def _within(data, size: int | None, limit: int, name: str):
@@ -195,8 +217,9 @@ def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) ->
     except RecursionError:
         raise InputError(f"the document nests deeper than {MAX_DEPTH} levels", file=name,
                          expected=f"at most {MAX_DEPTH} levels") from None
-    except ValueError as exc:  # e.g. an integer too long to convert
-        raise InputError(f"not valid JSON: {exc}", file=name) from None
+    except ValueError as exc:  # an integer too long to convert (Python's int-to-str limit)
+        why = "an integer of thousands of digits" if "digits" in str(exc) else str(exc)
+        raise InputError(f"not valid JSON: {why}", file=name, expected="integers of at most 64 bits") from None
     check_values(doc, source, field_path)
     if not isinstance(doc, dict):
         kind = {list: "a JSON array", str: "a JSON string", bool: "a JSON boolean", type(None): "JSON null"}

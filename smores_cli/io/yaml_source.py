@@ -94,10 +94,12 @@ def parse_yaml(text: str, file: str):
 
 def _check_shape(text: str) -> None:
     """Refuse, from the event stream alone (no recursion, nothing expanded), a document nested deeper than
-    :data:`MAX_DEPTH` or whose aliases would add more than :data:`MAX_ALIAS_NODES` nodes ("billion laughs")."""
+    :data:`MAX_DEPTH`, whose aliases would add more than :data:`MAX_ALIAS_NODES` nodes ("billion laughs"),
+    or with an alias inside what it names (a loop)."""
     loader = _Loader(text)
     try:
         sizes = {}  # anchor -> nodes of what it names, its own aliases expanded
+        open_anchors = {}  # anchor -> how many of the open collections it names (an alias to one is a loop)
         stack = []  # [anchor, nodes] of the open collections
         added = 0
         while loader.check_event():
@@ -107,12 +109,20 @@ def _check_shape(text: str) -> None:
                     raise InputError(f"the document nests deeper than {MAX_DEPTH} levels",
                                      line=event.start_mark.line + 1, expected=f"at most {MAX_DEPTH} levels")
                 stack.append([event.anchor, 1])
+                if event.anchor is not None:
+                    open_anchors[event.anchor] = open_anchors.get(event.anchor, 0) + 1
                 continue
             if isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
                 anchor, nodes = stack.pop()
+                if anchor is not None:
+                    open_anchors[anchor] -= 1
             elif isinstance(event, yaml.ScalarEvent):
                 anchor, nodes = event.anchor, 1
             elif isinstance(event, yaml.AliasEvent):
+                if open_anchors.get(event.anchor):
+                    raise InputError(f"YAML alias *{event.anchor} is inside what it names: the document would "
+                                     "be infinite", line=event.start_mark.line + 1,
+                                     expected="aliases of what is already complete")
                 anchor, nodes = None, sizes.get(event.anchor, 1)
                 added += nodes
                 if added > MAX_ALIAS_NODES:
@@ -176,12 +186,19 @@ def _convert(loader, node, path, lines):
                 raise InputError("a mapping key must be a scalar, not a list or mapping", field=path or None,
                                  line=key_node.start_mark.line + 1, expected="a plain key such as a module id")
             sub = field_path(path, key, False)
-            if key in out:
-                raise InputError(f"key {key!r} is given twice (also line {lines[sub]})", field=sub,
+            if key in out:  # also 1 and true, 0 and -0.0: equal keys of a Python dict
+                other = next(k for k in out if k == key)
+                also = lines.get(field_path(path, other, False))
+                what = "is given twice" if repr(other) == repr(key) else f"is the same key as {other!r}"
+                raise InputError(f"key {key!r} {what} (also line {also})", field=sub,
                                  line=key_node.start_mark.line + 1, expected="each key once")
             lines[sub] = key_node.start_mark.line + 1
             out[key] = _convert(loader, value_node, sub, lines)
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_convert(loader, item, field_path(path, i, True), lines) for i, item in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+    try:
+        return loader.construct_object(node, deep=True)
+    except ValueError:  # an integer of thousands of digits (Python's int-to-str limit)
+        raise InputError(f"an integer of {len(node.value)} digits is too large", field=path or None,
+                         line=node.start_mark.line + 1, expected="an integer of at most 64 bits") from None
