@@ -28,7 +28,7 @@ TASKS = ("mobile-manipulator", "holonomic-vehicle", "rc-car")
 HOSTILE_NUMBERS = ["1e400", "1.0e+400", "-1.0e+300", "1.0e+300", "1" + "0" * 400, "1" + "0" * 5000, "-9223372036854775808",
                    "9223372036854775808", ".nan", "-.inf", ".inf", "NaN", "0", "-0.0", "1.0e-300", "1.0e+17",
                    "1000.0", "-999.9", "7", "''", "null", "true", "[]", "{}", "0x10", "1_000"]
-HOSTILE_WORDS = ["m" * 100, "''", "'0'", "\"1\"", "é" * 40, "null", "TOPP", "x: 1", "*nope", "&a 1", "!!binary AA==",
+HOSTILE_WORDS = ["m" * 100, ".nan", "''", "'0'", "\"1\"", "é" * 40, "null", "TOPP", "x: 1", "*nope", "&a 1", "!!binary AA==",
                  "!!python/object:os.system", "-", "[", "{"]
 BOMB = "lol: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"l{n}: &{n} [{', '.join([f'*{p}'] * 9)}]\n" for p, n in zip("abcdefgh", "bcdefghi"))

@@ -256,7 +256,7 @@ def test_hostile_input_is_one_clear_line(jobs, case):
     assert_error(r, case.where, case.field, *case.says)
     if case.output:
         assert_no_output_file(r.folder)
-    assert not (r.folder / "out").exists(), "a batch refused at load writes no results folder"
+    assert not list(r.folder.glob("out*")), "no output: no fleet file, image or results folder"
 
 
 def test_the_same_id_rule_and_message_in_plan_and_emulate(jobs):
@@ -272,13 +272,15 @@ def test_headings_are_wrapped_at_load(tmp_path):
     assert -math.pi < theta <= math.pi and math.isclose(theta, 7.5 - 2 * math.pi)
 
 
-def test_a_device_in_an_experiment_fails_its_runs_not_the_machine(tmp_path):
-    _write(tmp_path, {"e.yaml": "routes: false\ninstances:\n  - {name: a, topology: /dev/zero, poses: p.yaml}\n",
+@pytest.mark.parametrize("path", ["/dev/zero", "fifo"])
+def test_a_device_or_pipe_in_an_experiment_fails_its_runs_not_the_machine(tmp_path, path):
+    _write(tmp_path, {"e.yaml": f"routes: false\ninstances:\n  - {{name: a, topology: {path}, poses: p.yaml}}\n",
                       "p.yaml": POSES})
+    os.mkfifo(tmp_path / "fifo")  # nobody writes to it: opening it would wait forever
     r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
     assert r.rc == 0 and "Traceback" not in r.err, r.err
     [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
-    assert row["success"] == "false" and "/dev/zero" in row["message"] and "not a regular file" in row["message"]
+    assert row["success"] == "false" and path in row["message"] and "not a regular file" in row["message"]
 
 
 def test_a_failing_batch_leaves_whole_run_folders_and_no_stale_table(tmp_path):

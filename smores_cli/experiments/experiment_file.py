@@ -35,7 +35,7 @@ def _display(path: Path) -> str:
 def _read(path: Path) -> Text:
     name = _display(path)
     try:
-        text, _ = read_text(str(path))
+        text, _ = read_text(str(path), pipes=False)
     except SmoresError as err:
         return Text(name=name, text=None, error=err.one_line(), folder=path.resolve().parent.name)
     return Text(name=name, text=text, folder=path.resolve().parent.name)

@@ -24,7 +24,7 @@ DEFAULT_MODULE_WIDTH = 0.08
 """w, metres: an SMORES-EP module is an 80 mm cube (Sec. 3)."""
 
 
-def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[str, str]:
+def read_text(path: str, limit: int = MAX_TEXT_BYTES, pipes: bool = True) -> tuple[str, str]:
     """Read a file, or standard input for ``-``; returns ``(text, display name)``.
 
     Parameters
@@ -33,6 +33,9 @@ def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[str, str]:
         A regular file, a pipe, or ``-`` for standard input; devices (``/dev/zero``) are refused.
     limit : int
         The most bytes accepted (:data:`~smores_cli.io.limits.MAX_TEXT_BYTES`); only that much is ever read.
+    pipes : bool
+        Whether a named pipe (``<(command)``) is accepted; a path written in a file (an experiment's
+        instances) must name a regular file, since a pipe nobody writes to would wait forever.
 
     Raises
     ------
@@ -50,9 +53,9 @@ def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[str, str]:
         mode = os.stat(path).st_mode
         if stat.S_ISDIR(mode):
             raise IsADirectoryError(path)
-        if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
-            raise InputError("not a regular file (a device or socket)", file=name,
-                             expected="a regular file, a pipe or - for standard input")
+        if not (stat.S_ISREG(mode) or (pipes and stat.S_ISFIFO(mode))):
+            raise InputError("not a regular file (a device, socket or pipe)", file=name,
+                             expected="a regular file" + (", a pipe or - for standard input" if pipes else ""))
         with open(path, "rb") as fh:
             return _decoded(_within(fh.read(limit + 1), None, limit, name), name), name
     except FileNotFoundError:

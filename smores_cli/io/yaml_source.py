@@ -187,7 +187,7 @@ def _convert(loader, node, path, lines):
                                  line=key_node.start_mark.line + 1, expected="a plain key such as a module id")
             sub = field_path(path, key, False)
             if key in out:  # also 1 and true, 0 and -0.0: equal keys of a Python dict
-                other = next(k for k in out if k == key)
+                other = next((k for k in out if k is key or k == key), key)  # a NaN is only itself
                 also = lines.get(field_path(path, other, False))
                 what = "is given twice" if repr(other) == repr(key) else f"is the same key as {other!r}"
                 raise InputError(f"key {key!r} {what} (also line {also})", field=sub,
