@@ -146,6 +146,11 @@ SHAPES = [
     Bad("batch-seed-10-120", ("batch", "e.yaml", "-o", "out"),
         {"e.yaml": f"seeds: [{10**120}]\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds[0]",
         ("an integer of 121 digits is out of range", "from 0 to 4294967295"), output=False),
+    Bad("slow-turns", ("plan", "t.yaml", "p.yaml", "--speed", "10", "--turn-rate", "0.01"),
+        {"t.yaml": PAIR, "p.yaml": POSES}, "turn-rate", None, ("a quarter turn takes 15708 routing steps",
+                                                               "at least 7.85 rad/s")),
+    Bad("batch-slow-turns", ("batch", "e.yaml", "-o", "out"), {"e.yaml": "kinematics: {speed: 10}\n" + EXPERIMENT_INSTANCE},
+        "e.yaml:1", "kinematics.turn_rate", ("a quarter turn takes 157 routing steps",), output=False),
 ]
 
 IDS = [

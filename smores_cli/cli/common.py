@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError
+from smores_cli.core import SCHEDULES, InputError, Kinematics, SmoresError, check_kinematics
 from smores_cli.io import dumps, locate_error, schemas, write_text
 
 __all__ = [
@@ -159,6 +159,10 @@ def routing_options(fn=None, *, flag=True, default=True):
     def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, routes=True, **kwargs):
         kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
                          cell=cell)
+        try:
+            check_kinematics(kin)
+        except InputError as err:  # named as the planner names an impossible limit: the option's name
+            raise InputError(err.message, field=err.field.replace("_", "-"), expected=err.expected) from None
         with Progress("routing") as progress:
             return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin,
                                       "progress": progress}, **kwargs)

@@ -27,11 +27,11 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError
 from .geometry import Face
-from .model import Floor, Topology, Unfolding
+from .model import Floor, Kinematics, Topology, Unfolding
 from .unfolding import unfold
 
-__all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "OVERLAP_TOLERANCE", "check_floor", "check_id", "check_poses",
-           "check_structure", "overlapping", "validate"]
+__all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
+           "check_kinematics", "check_poses", "check_structure", "overlapping", "validate"]
 
 MAX_ID_BYTES = 64
 """Longest module id, bytes of UTF-8 of its text (``str(id)``): the hardware protocol's limit (docs/protocol.md)."""
@@ -242,6 +242,40 @@ def _check_extent(xy: np.ndarray, ids: list, w: float) -> None:
     raise _poses_error(f"the floor spans {span.max():.1f} m along {'xy'[int(np.argmax(span))]}, more than "
                        f"{MAX_FLOOR_EXTENT} module widths ({limit:g} m); {m!r} stands farthest out",
                        field=f"{group}.{m}", expected=f"every centre within a square of side {limit:g} m")
+
+
+MAX_MANOEUVRE_STEPS = {"turn_rate": 20, "dock_time": 100, "approach_speed": 20}
+"""Routing steps (cell / speed) a quarter turn, the dock time and one cell of straight approach may take: the
+router's time grows with them (the defaults take 0.8, 1 and 2.5 steps)."""
+
+
+def check_kinematics(kin: Kinematics) -> None:
+    """Refuse limits whose manoeuvres take more than :data:`MAX_MANOEUVRE_STEPS` routing steps.
+
+    The router moves in steps of ``cell / speed`` seconds; a quarter turn at
+    ``turn_rate``, the ``dock_time`` and a cell of approach at
+    ``approach_speed`` each take a number of them that grows without bound as
+    the ratios do (0.01 rad/s turns at 10 m/s: 15,708 steps a turn).
+
+    Raises
+    ------
+    InputError
+        ``field`` the name of the limit at fault (``turn_rate``, ``dock_time``, ``approach_speed``).
+    """
+    step = kin.cell / kin.speed
+    takes = {"turn_rate": (math.pi / 2) / kin.turn_rate / step, "dock_time": kin.dock_time / step,
+             "approach_speed": kin.speed / kin.approach_speed}
+    least = {"turn_rate": f"a turn rate of at least {(math.pi / 2) / (MAX_MANOEUVRE_STEPS['turn_rate'] * step):.3g} "
+                          "rad/s",
+             "dock_time": f"a dock time of at most {MAX_MANOEUVRE_STEPS['dock_time'] * step:.3g} s",
+             "approach_speed": f"an approach speed of at least {kin.speed / MAX_MANOEUVRE_STEPS['approach_speed']:.3g} "
+                               "m/s"}
+    what = {"turn_rate": "a quarter turn", "dock_time": "docking", "approach_speed": "a cell of approach"}
+    for name, steps in takes.items():
+        if steps > MAX_MANOEUVRE_STEPS[name]:
+            raise InputError(f"{what[name]} takes {steps:.0f} routing steps of {step:.3g} s (cell / speed), more "
+                             f"than {MAX_MANOEUVRE_STEPS[name]}", field=name,
+                             expected=f"{least[name]} at speed {kin.speed:g} m/s and cell {kin.cell:g} m")
 
 
 OVERLAP_TOLERANCE = 1e-3

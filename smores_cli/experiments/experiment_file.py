@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from smores_cli.core import InputError, SmoresError
+from smores_cli.core import InputError, Kinematics, SmoresError, check_kinematics
 from smores_cli.io import check_values, field_path, parse_yaml, read_text, schemas
 
 from .experiment import Experiment, Text, expand
@@ -93,6 +93,10 @@ def load_experiment(path: str) -> Experiment:
     schemas.check(data, "experiment", source)
     check_values(data, source, field_path)
     _check_run_count(data, source)
+    try:
+        check_kinematics(Kinematics(**{k: float(v) for k, v in (data.get("kinematics") or {}).items()}))
+    except InputError as err:
+        raise source.locate(InputError(err.message, field=f"kinematics.{err.field}", expected=err.expected)) from None
     base = Path(path).resolve().parent
     files = {}
     for i, inst in enumerate(data["instances"]):
