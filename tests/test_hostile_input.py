@@ -146,6 +146,8 @@ SHAPES = [
     Bad("batch-seed-10-120", ("batch", "e.yaml", "-o", "out"),
         {"e.yaml": f"seeds: [{10**120}]\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds[0]",
         ("an integer of 121 digits is out of range", "from 0 to 4294967295"), output=False),
+    Bad("generated-floor-too-wide", ("generate", "poses", "t.yaml", "--spread", "100", "--min-gap", "0", "--seed", "0"),
+        {"t.yaml": PAIR}, "spread", None, ("a floor 100 m wide", "at most 1000 module widths (80 m)")),
     Bad("slow-turns", ("plan", "t.yaml", "p.yaml", "--speed", "10", "--turn-rate", "0.01"),
         {"t.yaml": PAIR, "p.yaml": POSES}, "turn-rate", None, ("a quarter turn takes 15708 routing steps",
                                                                "at least 7.85 rad/s")),

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from smores_cli.core import check_structure
+from smores_cli.core import MAX_FLOOR_EXTENT, InputError, check_structure
 from smores_cli.experiments import SHAPES, generate_floor, generate_topology
 from smores_cli.io import load_topology, poses_yaml, topology_yaml
 
@@ -113,6 +113,10 @@ def generate_poses_command(topology, spread, min_gap, seed, helpers, output):
     """Random floor poses for the modules of TOPOLOGY (and helpers), uniform in a square, kept apart."""
     top, src = load_topology(topology)
     top = call_core(check_structure, top, True, sources={"topology": src})
+    widest = MAX_FLOOR_EXTENT * top.module_width
+    if spread > widest:
+        raise InputError(f"a floor {spread:g} m wide could not be planned", field="spread",
+                         expected=f"at most {MAX_FLOOR_EXTENT} module widths ({widest:g} m)")
     floor = generate_floor(top, spread, min_gap, seed, helpers)  # its errors are about the options, not the file
     how = " ".join(["smores generate poses", topology, f"--spread {spread!r}",
                     f"--min-gap {min_gap!r}", f"--seed {seed}", f"--helpers {helpers}"])
