@@ -52,7 +52,7 @@ def route_plan(sequenced: Plan, schedule: str = "pipelined", kinematics: Kinemat
     from smores_cli.verify import first_violation
 
     routed = choreograph(sequenced, kinematics, schedule, progress)
-    violation = first_violation(routed)
+    violation = first_violation(routed, clearance=kinematics.clearance)
     if violation is not None:
         raise PlanningError(f"the planned routes fail the safety check ({violation.kind}): {violation.message}")
     return routed

@@ -199,7 +199,10 @@ def test_grid_trees_fill_a_near_square_block(n):
         for lr_faces in (False, True):
             ij = np.array(sorted(_cells(generate_topology(n, seed, "grid-tree", lr_faces))))
             width, height = ij.max(axis=0) - ij.min(axis=0) + 1
-            assert width <= a + 1 and height <= b + 1, (seed, lr_faces, width, height)
+            # compact, not solid: the cells beside every lane that a module turning at its staging point
+            # sweeps stay free for it (safety contract v2), so the block has gaps and grows by a half
+            side = 1.5 * max(a, b) + 1
+            assert width <= side and height <= side, (seed, lr_faces, width, height)
 
 
 def test_snakes_bend():

@@ -125,6 +125,9 @@ _LIMITS = [
     click.option("--cell", type=_limit("cell"), default=_KIN.cell, show_default=True,
                  help="Routing grid cell, m (Sec. 6: 0.10)."),
 ]
+CLEARANCE = click.option(
+    "--clearance", type=click.FloatRange(0.0, 0.1), default=_KIN.clearance, show_default=True,
+    help="Metres a moving module keeps from docked modules away from its own docking (safety contract v2).")
 
 
 class Progress:
@@ -156,9 +159,10 @@ def routing_options(fn=None, *, flag=True, default=True):
         return functools.partial(routing_options, flag=flag, default=default)
 
     @functools.wraps(fn)
-    def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, routes=True, **kwargs):
+    def wrapper(*args, schedule, speed, turn_rate, approach_speed, dock_time, cell, clearance, routes=True,
+                **kwargs):
         kin = Kinematics(speed=speed, turn_rate=turn_rate, approach_speed=approach_speed, dock_time=dock_time,
-                         cell=cell)
+                         cell=cell, clearance=clearance)
         try:
             check_kinematics(kin)
         except InputError as err:  # named as the planner names an impossible limit: the option's name
@@ -167,6 +171,6 @@ def routing_options(fn=None, *, flag=True, default=True):
             return fn(*args, routing={"routes": routes, "schedule": schedule, "kinematics": kin,
                                       "progress": progress}, **kwargs)
 
-    for opt in reversed([_SCHEDULE] + ([_routes_flag(default)] if flag else []) + _LIMITS):
+    for opt in reversed([_SCHEDULE] + ([_routes_flag(default)] if flag else []) + _LIMITS + [CLEARANCE]):
         wrapper = opt(wrapper)
     return wrapper

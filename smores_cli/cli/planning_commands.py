@@ -20,6 +20,7 @@ from smores_cli.planning import assign_checked, route_plan, sequence_plan
 from smores_cli.planning import plan as plan_core
 
 from .common import (
+    CLEARANCE,
     call_core,
     emit,
     input_path,
@@ -123,9 +124,11 @@ def route(document, routing, output):
 
 @click.command()
 @click.argument("plan_file", metavar="PLAN", type=input_path)
+@CLEARANCE
 @output_option
-def check(plan_file, output):
-    """Verify a routed plan: collisions, ordering, start and end poses, speed limits.
+def check(plan_file, clearance, output):
+    """Verify a routed plan: square bodies that never interpenetrate and keep the clearance, ordering,
+    start and end poses, speed limits.
 
     Prints a smores.check/1 report; exits 1 and names the first violation on stderr if there is one.
     """
@@ -133,7 +136,7 @@ def check(plan_file, output):
     from smores_cli.verify import check_plan
 
     plan = call_core(docs.read_plan, doc, sources={"topology": src})
-    violations = check_plan(plan)
+    violations = check_plan(plan, clearance=clearance)
     emit(docs.check_document(violations), output)
     if violations:
         v = violations[0]

@@ -5,6 +5,8 @@
 ``geometry``, ``model``
     Faces and frames (Eq. 2's transforms); frozen dataclasses of topologies,
     poses, unfoldings, assignments, actions, groups and plans.
+``separation``
+    The signed separation of two modules' square bodies (the safety contract's geometry).
 ``validation``
     Definition 1, the faces and the floor.
 ``root_search``, ``unfolding``
@@ -26,6 +28,8 @@ _NAMES = {
     **dict.fromkeys(["ModuleId", "id_key", "sorted_ids", "connection_key", "Connection", "Topology", "Poses", "Floor",
                      "RootedTree", "Unfolding", "Assignment", "Action", "Group", "Kinematics", "ScheduledAction",
                      "Choreography", "Plan", "SCHEDULES"], "model"),
+    **dict.fromkeys(["square_separation", "box_separation", "point_speed", "Segments", "lowest_separations", "RESOLUTION", "SLACK",
+                     "track_pieces", "tracks_clear"], "separation"),
     **dict.fromkeys(["validate", "check_structure", "check_floor", "check_poses", "check_id", "check_kinematics",
                      "overlapping", "MAX_ID_BYTES", "MAX_FLOOR_EXTENT", "MAX_MANOEUVRE_STEPS"], "validation"),
     **dict.fromkeys(["find_root", "connector_counts", "rooted_tree"], "root_search"),

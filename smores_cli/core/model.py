@@ -284,6 +284,10 @@ class Kinematics:
         Seconds from contact until the EP-Faces are confirmed docked (Sec. 3).
     cell : float
         Side of the routing grid's square cells, metres (Sec. 6: 10 cm).
+    clearance : float
+        Metres a moving module keeps from docked modules away from its own
+        docking (safety contract v2), so that motion-capture noise and a few
+        millimetres of structure drift do not turn into contact.
     """
 
     speed: float = 0.05
@@ -291,6 +295,7 @@ class Kinematics:
     approach_speed: float = 0.02
     dock_time: float = 2.0
     cell: float = 0.10
+    clearance: float = 0.01
 
 
 @dataclass(frozen=True)

@@ -364,7 +364,7 @@ class _Runner:
         if st["mode"] == "back":
             ref = st["stage"]
             dist = math.hypot(pose[0] - ref[0], pose[1] - ref[1])
-            if dist < 0.003 or now - st["since"] > 6.0:
+            if dist < 0.003 or now - st["since"] > 6.0 * self._span(st) / max(kin.cell, 1e-9):
                 st.update(mode="align", since=now, ok=0)
                 return 0.0, 0.0
             return clip(*track(pose, Reference(ref[0], ref[1], ref[2], 0.0, 0.0)), kin.approach_speed, kin.turn_rate)
@@ -373,10 +373,16 @@ class _Runner:
                 self._connected(who, m, st["what"])
                 del self.busy[who]
                 return 0.0, 0.0
-            if now - st["since"] > kin.cell / kin.approach_speed + kin.dock_time + CONFIRM_WAIT:
+            if now - st["since"] > self._span(st) / kin.approach_speed + kin.dock_time + CONFIRM_WAIT:
                 return self._retry(who, m, f"no {st['what']} connection")
             return self._approach_ref(who, st, pose)
         raise AssertionError(st["mode"])  # pragma: no cover
+
+    def _span(self, st) -> float:
+        """Length of a manoeuvre's approach (m): from its staging point to its goal, at least one cell (the
+        planner stages one to three cells out, Sec. 5.3)."""
+        stage, goal = st["stage"], st["goal"]
+        return max(self.kin.cell, math.hypot(goal[0] - stage[0], goal[1] - stage[1]))
 
     def _approach_ref(self, who, st, pose, push=False):
         """Keep pressing along the approach direction with the heading held (a slow push onto the face).
@@ -389,7 +395,7 @@ class _Runner:
         c, s = math.cos(goal[2]), math.sin(goal[2])
         sign = 1.0 if c * (goal[0] - start[0]) + s * (goal[1] - start[1]) >= 0 else -1.0
         if st["mode"] == "again":
-            frac = min(1.0, (self.fleet.time() - st["since"]) * kin.approach_speed / max(kin.cell, 1e-9))
+            frac = min(1.0, (self.fleet.time() - st["since"]) * kin.approach_speed / self._span(st))
             x = start[0] + frac * (goal[0] - start[0])
             y = start[1] + frac * (goal[1] - start[1])
             ref = Reference(x, y, goal[2], sign * kin.approach_speed if frac < 1 else 0.0, 0.0)

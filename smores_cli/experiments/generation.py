@@ -123,6 +123,19 @@ def gap_cells(module_width: float, cell: float) -> int:
     return math.floor((2 * r + cell) / module_width)
 
 
+def _turn_cells(reach: float, module_width: float, cell: float) -> tuple:
+    """Steps out along the normal of the lattice cells beside a lane (one step to the side) that a square
+    turning in place ``reach`` metres out from the module's centre sweeps into: its disc of radius
+    w / sqrt(2), with a margin of 2 mm (:data:`smores_cli.motion.assembly_order.TURN_MARGIN`)."""
+    rho = module_width / math.sqrt(2) + 0.002
+    out = []
+    for s in range(1, math.ceil((reach + rho) / module_width) + 1):
+        along = max(abs(reach - s * module_width) - module_width / 2, 0.0)
+        if math.hypot(along, module_width / 2) < rho:
+            out.append(s)
+    return tuple(out)
+
+
 class _Stuck(Exception):
     """A growth that cannot place its next module."""
 
@@ -155,6 +168,9 @@ class _Lattice:
         self.short = _lane_cells(cell, module_width)
         self.long = _lane_cells(module_width + 2 * cell, module_width)
         self.gap = gap_cells(module_width, cell)
+        self.turn_short = _turn_cells(cell, module_width, cell)
+        self.turn_long = _turn_cells(cell, module_width, cell) + _turn_cells(module_width + 2 * cell, module_width,
+                                                                             cell)
 
     def __len__(self) -> int:
         return len(self.state)
@@ -191,6 +207,11 @@ class _Lattice:
             out = [(cell_ij[0] + s * ni, cell_ij[1] + s * nj)
                    for s in range(1, (self.long if child_face.is_side else self.short) + 1)]
             back = [(pi - s * ni, pj - s * nj) for s in range(1, (self.long if face.is_side else self.short) + 1)]
+            # beside the lane: the cells the square turning at the staging point (and the helper's) reaches
+            out += [(cell_ij[0] + s * ni + side * nj, cell_ij[1] + s * nj - side * ni)
+                    for s in (self.turn_long if child_face.is_side else self.turn_short) for side in (-1, 1)]
+            back += [(pi - s * ni + side * nj, pj - s * nj - side * ni)
+                     for s in (self.turn_long if face.is_side else self.turn_short) for side in (-1, 1)]
             if any(c in self.cells for c in out):
                 return None
             if any(self._within(parent, a) != inside for inside, a in self.rules.get(cell_ij, ())):

@@ -41,12 +41,17 @@ from scipy.spatial import cKDTree
 
 from smores_cli.core import PlanningError, id_key
 
-from .spacetime import clearance_radius, flood
+from .footprints import Region, leg_separation, stand_nodes, wall_edges
+from .spacetime import flood
 from .staging import Lane, lane_points
 
 __all__ = ["DockingOrder", "docking_order"]
 
 _EPS = 1e-9
+TURN_MARGIN = 0.002
+"""Metres a square turning at its staging point (the pose adjustment) keeps from docked squares."""
+STAGES = (1, 2, 3)
+"""How many grid cells out a module may stage (turn to its heading before the straight approach)."""
 
 
 @dataclass(frozen=True)
@@ -149,29 +154,44 @@ class _Scene:
         Module width w and grid cell c, metres.
     """
 
-    def __init__(self, targets: dict, grid, width: float, cell: float):
+    def __init__(self, targets: dict, grid, width: float, cell: float, clearance: float = 0.0):
         self.targets, self.grid, self.width, self.cell = targets, grid, width, cell
+        self.clearance = clearance
         self.ids = sorted(targets, key=id_key)
         self.rank = {m: i for i, m in enumerate(self.ids)}
         self.pts = np.array([targets[m][:2] for m in self.ids], dtype=float).reshape(-1, 2)
         self.tree = cKDTree(self.pts)
         self.node_reach = 2.05 * cell  # staging nodes lie closer than this to S (to H for a helper)
-        # every path of an action lies within w + 2c + node_reach of its target, what blocks it within w more
-        self.radius = 2 * width + 2 * cell + self.node_reach
+        # every path of an action lies within w + (k + 1) c + node_reach of its target, what blocks it
+        # within w more
+        self.radius = 2 * width + (STAGES[-1] + 1) * cell + self.node_reach
 
-    def close(self, centre, starts: list, ends: list, skip: int) -> list:
-        """Per segment ``starts[i] -> ends[i]``: ranks of the targets (but ``skip``) closer than w, in id order."""
+    def close(self, centre, starts: list, ends: list, skip: int, oblique=()) -> list:
+        """Per segment ``starts[i] -> ends[i]``: ranks of the targets (but ``skip``) in its way, in id order.
+
+        A segment driven along the face normal (heading held, square axis-aligned) is in the way of the
+        targets closer than w to it; a leg turned into, driven and turned out of (``oblique[i]``,
+        :meth:`~smores_cli.motion.footprints.Region.leg`) of the targets whose squares come within the
+        clearance of what it sweeps.
+        """
         near = np.array(sorted(i for i in self.tree.query_ball_point(centre, self.radius + _EPS) if i != skip),
                         dtype=int)
         if not len(near):
             return [[] for _ in starts]
         d = _segment_distances(self.pts[near], np.array(starts, dtype=float), np.array(ends, dtype=float))
-        return [near[row].tolist() for row in d < self.width - _EPS]
+        out = [near[row].tolist() for row in d < self.width - _EPS]
+        legs = [i for i in range(len(starts)) if i < len(oblique) and oblique[i]]
+        if legs:
+            gap = leg_separation([starts[i] for i in legs], [ends[i] for i in legs], self.pts[near],
+                                 np.full(2, self.width / 2), self.width)
+            for row, i in enumerate(legs):
+                out[i] = near[gap[row] < self.clearance - _EPS].tolist()
+        return out
 
     def turning(self, points: list, skip: int) -> list:
         """Ranks (but ``skip``) of the targets whose squares come within w/sqrt(2) of any of ``points``: in
         the way of a cube turning on the spot there.  Targets are squares on the lattice of m_tau's frame."""
-        half, reach = self.width / 2, self.width / np.sqrt(2) - _EPS
+        half, reach = self.width / 2, self.width / np.sqrt(2) + TURN_MARGIN - _EPS
         hit = set()
         for p in points:
             for i in self.tree.query_ball_point(p, reach + half * np.sqrt(2)):
@@ -181,19 +201,19 @@ class _Scene:
         return sorted(hit)
 
     def clear(self, points: list, starts: list, ends: list) -> np.ndarray:
-        """(segments, points) bool: whether each point keeps at least w from each segment."""
+        """(segments, points) bool: whether an axis-aligned square standing at each point stays clear of a
+        square driving each segment as a leg (:meth:`~smores_cli.motion.footprints.Region.leg`)."""
         if not len(points) or not len(starts):
             return np.zeros((len(starts), len(points)), dtype=bool)
-        d = _segment_distances(np.array(points, dtype=float), np.array(starts, dtype=float),
-                               np.array(ends, dtype=float))
-        return d >= self.width - _EPS
+        return leg_separation(starts, ends, points, np.full(2, self.width / 2), self.width) >= -_EPS
 
-    def approach(self, m, action) -> _Approach:
-        """The candidate lanes of ``m`` docking to ``action.to`` and what each passes near."""
+    def approach(self, m, action, cells: int = 1) -> _Approach:
+        """The candidate lanes of ``m`` docking to ``action.to`` from ``cells`` cells out, and what each
+        passes near."""
         grid, width, cell = self.grid, self.width, self.cell
         t3 = self.targets[m]
         t = t3[:2]
-        nrm, s, h = lane_points(t3, self.targets[action.to], cell, width)
+        nrm, s, h = lane_points(t3, self.targets[action.to], cell, width, cells)
         g_cands = grid.near(s[0], s[1], self.node_reach)
         h_cands = grid.near(h[0], h[1], self.node_reach) if action.helper is not None else []
         gx = [grid.xy(g) for g in g_cands]
@@ -204,7 +224,10 @@ class _Scene:
         if action.helper is not None:
             starts += [home, h] + hx + [h] * len(hx)
             ends += [h, home] + [h] * len(hx) + hx
-        near = self.close(t, starts, ends, self.rank[m])
+        oblique = [False] + [True] * len(gx)
+        if action.helper is not None:
+            oblique += [False, False] + [True] * (2 * len(hx))
+        near = self.close(t, starts, ends, self.rank[m], oblique)
         st, legs, rest = near[0], near[1:1 + len(gx)], near[1 + len(gx):]
         skip = {self.rank[action.to]}
         turns = self.turning([s] if action.helper is None else [s, h], self.rank[m])
@@ -251,7 +274,7 @@ class _GroupFront:
 
 
 def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
-                  keep_groups: bool = False) -> DockingOrder:
+                  keep_groups: bool = False, clearance: float = 0.0) -> DockingOrder:
     """Assembly order, staging nodes and lane dependencies of a plan's actions.
 
     Parameters
@@ -268,6 +291,9 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
         Module width w and grid cell c, metres.
     keep_groups : bool
         Keep Algorithm 2's groups whole and in order (the paper schedule).
+    clearance : float
+        Metres a module driving or turning off its approach lane keeps from
+        docked modules' squares (safety contract v2).
 
     Raises
     ------
@@ -283,7 +309,7 @@ def docking_order(targets: dict, groups, root, grid, width: float, cell: float,
     the order rules hold back when nothing else can be removed.  So each
     removal costs about as much as the modules near it.
     """
-    peeling = _Peeling(targets, groups, root, grid, width, cell, keep_groups)
+    peeling = _Peeling(targets, groups, root, grid, width, cell, keep_groups, clearance)
     order = peeling.run()
     return _result(order, peeling.act, root, peeling.root_sides, peeling.root_ends, peeling.found)
 
@@ -297,9 +323,9 @@ class _Peeling:
     modules that can dock last now.
     """
 
-    def __init__(self, targets, groups, root, grid, width: float, cell: float, keep_groups: bool):
-        r = clearance_radius(width, cell)
-        self.scene = scene = _Scene(targets, grid, width, cell)
+    def __init__(self, targets, groups, root, grid, width: float, cell: float, keep_groups: bool,
+                 clearance: float = 0.0):
+        self.scene = scene = _Scene(targets, grid, width, cell, clearance)
         self.ids, self.rank = scene.ids, scene.rank
         self.targets, self.grid, self.root, self.keep_groups = targets, grid, root, keep_groups
         self.act = act = {a.module: a for g in groups for a in g.actions}
@@ -311,15 +337,23 @@ class _Peeling:
         self.front = _GroupFront(self.group_of)
         self.alive = [True] * len(self.ids)  # by rank: still in place
         self.count = defaultdict(int)
-        self.holds = {}
+        self.wall_count = defaultdict(int)
+        self.walled: set = set()  # edges some target in place keeps modules off
+        self.holds, self.walls = {}, {}
         for m in self.ids:
-            self.holds[m] = grid.near(targets[m][0], targets[m][1], r)
+            square = Region.square(targets[m][0], targets[m][1], width)
+            self.holds[m] = sorted(stand_nodes(grid, square, width, clearance))
+            self.walls[m] = sorted(wall_edges(grid, square, width, clearance))
             for n in self.holds[m]:
                 self.count[n] += 1
+            for e in self.walls[m]:
+                self.wall_count[e] += 1
+                self.walled.add(e)
         self.border = grid.border()
         self.outside: set = set()
-        flood(grid, sorted(self.border), self.unheld, self.outside)
-        self.approaches = {}
+        flood(grid, sorted(self.border), self.unheld, self.outside, self.walled)
+        self.approaches = {}  # (module, cells out) -> _Approach
+        self.chosen = {}  # module -> cells out of the lane found
         self.heap = []
         self.found = {}
         self.pending = set()
@@ -338,23 +372,34 @@ class _Peeling:
     def lane_for(self, m):
         """``(Lane, later, None)`` if m can dock last now, else ``(None, blockers, nodes to watch)``.
 
+        The staging point is one cell out if the lane is open there, else two
+        or three (:data:`STAGES`): a lane is open when its fixed paths and the
+        turns on the spot at S (and H) are clear of the targets in place, and a
+        pair of staging nodes joined to the outside has clear legs.
         ``later``: the other targets its paths pass within w of (they must dock after it).
         """
-        ap = self.approaches.get(m)
-        if ap is None:
-            ap = self.approaches[m] = self.scene.approach(m, self.act[m])
         alive, ids, outside = self.alive, self.ids, self.outside
-        hit = [ids[k] for ks in ap.fixed for k in ks if alive[k]]
-        if hit:
-            return None, hit, ap.watch
-        legs = [i for i, (g, ks) in enumerate(ap.legs) if g in outside and not any(alive[k] for k in ks)]
-        helper_legs = [j for j, (gh, ks) in enumerate(ap.helper_legs)
-                       if gh is None or gh in outside and not any(alive[k] for k in ks)]
-        best = ap.best(legs, helper_legs) if legs and helper_legs else None
-        if best is None:
-            return None, [], ap.watch
-        g, gh, later = best
-        return Lane(*ap.lane, g, gh), [ids[k] for k in later], None
+        blockers, watch = None, []
+        for cells in STAGES:
+            ap = self.approaches.get((m, cells))
+            if ap is None:
+                ap = self.approaches[(m, cells)] = self.scene.approach(m, self.act[m], cells)
+            watch += ap.watch
+            hit = [ids[k] for ks in ap.fixed for k in ks if alive[k]] + [ids[k] for k in ap.turns if alive[k]]
+            if hit:
+                blockers = hit if blockers is None else blockers
+                continue
+            legs = [i for i, (g, ks) in enumerate(ap.legs) if g in outside and not any(alive[k] for k in ks)]
+            helper_legs = [j for j, (gh, ks) in enumerate(ap.helper_legs)
+                           if gh is None or gh in outside and not any(alive[k] for k in ks)]
+            best = ap.best(legs, helper_legs) if legs and helper_legs else None
+            if best is None:
+                blockers = [] if blockers is None else blockers
+                continue
+            g, gh, later = best
+            self.chosen[m] = cells
+            return Lane(*ap.lane, g, gh), [ids[k] for k in later], None
+        return None, blockers or [], watch
 
     def allowed(self, m) -> bool:
         """The order rules: the root's LEFT/RIGHT docks before its TOP/BOTTOM ones (so, removed after
@@ -382,7 +427,7 @@ class _Peeling:
 
     def push(self, m) -> None:
         """On the heap, modules whose turns are clear first (see the module docstring)."""
-        in_way = [k for k in self.approaches[m].turns if self.alive[k]]
+        in_way = [k for k in self.approaches[(m, self.chosen[m])].turns if self.alive[k]]
         for k in in_way:
             self.turn_watch[k].add(m)
         radial = float(np.hypot(*self.targets[m][:2]))
@@ -401,7 +446,8 @@ class _Peeling:
                 if not self.heap:
                     raise _no_order(self.pending, self.why)
             blocked, _, _, _, m = heapq.heappop(self.heap)
-            if not self.alive[self.rank[m]] or (blocked and not any(self.alive[k] for k in self.approaches[m].turns)):
+            if not self.alive[self.rank[m]] or (blocked and not any(self.alive[k] for k in
+                                                                     self.approaches[(m, self.chosen[m])].turns)):
                 continue  # removed already, or pushed again since with its turns clear
             self.remove(m)
         return tuple(reversed(self.removed))
@@ -412,10 +458,10 @@ class _Peeling:
         self.removed.append(m)
         alive[rank[m]] = False
         lane, later = self.found[m]  # what is in the way of its turns and docks later waits for them
-        turns = self.approaches[m].turns
+        turns = self.approaches[(m, self.chosen[m])].turns
         self.found[m] = (lane, later + [ids[k] for k in turns if not alive[k] and ids[k] not in later])
         for j in sorted(self.turn_watch.pop(rank[m], ()), key=id_key):
-            if alive[rank[j]] and not any(alive[k] for k in self.approaches[j].turns):
+            if alive[rank[j]] and not any(alive[k] for k in self.approaches[(j, self.chosen[j])].turns):
                 self.push(j)
         self.front.remove(m)
         self.ends_left -= m in self.root_ends
@@ -424,9 +470,15 @@ class _Peeling:
             self.count[n] -= 1
             if self.count[n] == 0:
                 freed.append(n)
-        seeds = [n for n in freed if n in self.border or any(v in self.outside for v in grid.neighbours(n))]
+        for u, v in self.walls[m]:
+            self.wall_count[(u, v)] -= 1
+            if self.wall_count[(u, v)] == 0:
+                self.walled.discard((u, v))
+                freed += [v] if u in self.outside else [u] if v in self.outside else []
+        seeds = [n for n in freed if n in self.border or any(
+            v in self.outside and (min(n, v), max(n, v)) not in self.walled for v in grid.neighbours(n))]
         recheck = set()
-        for n in flood(grid, seeds, self.unheld, self.outside):
+        for n in flood(grid, seeds, self.unheld, self.outside, self.walled):
             recheck |= self.interest.pop(n, set())
         p = self.act[m].to
         if p != self.root and p in self.act:  # modules in place from the start (a reconfiguration) stay

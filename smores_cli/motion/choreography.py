@@ -52,6 +52,7 @@ from smores_cli.core import (
     Plan,
     PlanningError,
     ScheduledAction,
+    box_separation,
     compose,
     id_key,
     nearest_heading,
@@ -60,12 +61,12 @@ from smores_cli.core import (
 )
 
 from .assembly_order import docking_order
+from .footprints import Region, hold_nodes, segment_box_distance, stand_nodes, turn_nodes, wall_edges
 from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
     Reservations,
     breadth_first,
-    clearance_radius,
     distance_field,
     flood,
     search,
@@ -76,7 +77,7 @@ __all__ = ["choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
-SIDE_CLEARANCE = 0.01  # m beyond w between two manoeuvres at the same time: cubes side by side at w touch
+SIDE_CLEARANCE = 0.01  # m between the squares of two manoeuvres at the same time
 
 
 class _Entity:
@@ -90,10 +91,10 @@ class _Planner:
     def __init__(self, plan: Plan, kin: Kinematics, mode: str, progress=None):
         a = plan.assignment
         self.plan, self.kin, self.mode, self.progress = plan, kin, mode, progress
-        self.width = w = a.unfolding.topology.module_width
+        self.width = a.unfolding.topology.module_width
         self.tau = kin.cell / kin.speed
         self.turn_steps = max(1, math.ceil((math.pi / 2) / kin.turn_rate / self.tau - 1e-9))
-        self.r = clearance_radius(w, kin.cell)
+        self.clearance = float(kin.clearance)
         self.root = a.root_module
         self.base = a.targets.pose(self.root)
         self.init = {m: relative(self.base, a.floor.modules.pose(m))[0] for m in a.floor.modules.ids}
@@ -110,6 +111,7 @@ class _Planner:
         hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
         self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
         self.fields = {}  # goal node -> distance field, for the current action's attempts
+        self._patterns = {}  # a docked square's node sets, by its offset in its cell
 
     # -- set-up ---------------------------------------------------------------------------------------
     def prepare(self):
@@ -120,24 +122,30 @@ class _Planner:
             raise PlanningError(f"module {need!r} docks with a LEFT/RIGHT face and needs a helper, but the floor has "
                                 "none", field="helpers", subject="poses")
         self.order = docking_order(self.target, self.plan.groups, self.root, grid, w, kin.cell,
-                                   keep_groups=self.mode == "paper")
-        self.phases, self.phase_nodes, self.footprint, self.structure = {}, {}, {}, {}
+                                   keep_groups=self.mode == "paper", clearance=self.clearance)
+        self.phases, self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}, {}
+        self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
         for m, lane in self.order.lanes.items():
             self.phases[m] = lane.phases(grid, w, kin.cell)
-            self.phase_nodes[m] = [grid.near_path(p, self.r) for p in self.phases[m]]
+            regions[m] = lane.regions(grid, w, kin.cell)
+            self.phase_nodes[m] = [hold_nodes(grid, x, w, 0.0) for x in regions[m]]
+            self.phase_turns[m] = [turn_nodes(grid, x, w, 0.0) for x in regions[m]]
             self.footprint[m] = set().union(*self.phase_nodes[m])
-            self.structure[m] = set(grid.near(lane.target[0], lane.target[1], self.r))
+            self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
-        tokens = _conflicts(self.phases, w + SIDE_CLEARANCE)
+        tokens = _conflicts(regions, SIDE_CLEARANCE)
         base = grid.size
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
             self.phase_nodes[u][pu].add(base + i)
             self.phase_nodes[v][pv].add(base + i)
-        self.res = Reservations(grid.size, len(tokens))
-        root_nodes = set(grid.near(0.0, 0.0, self.r))
+        self.res = Reservations(grid.size, len(tokens), adjacent=[grid.neighbours(n) for n in range(grid.size)])
+        root_nodes, root_walls, root_turns = self.docked_nodes(np.zeros(3))
         for m in self.in_place:
-            root_nodes |= set(grid.near(self.target[m][0], self.target[m][1], self.r))
+            held, walls, turns = self.docked_nodes(self.target[m])
+            root_nodes, root_walls, root_turns = root_nodes | held, root_walls | walls, root_turns | turns
         self.res.add_structure(root_nodes, 0)
+        self.res.add_walls(root_walls, 0)
+        self.res.add_noturn(root_turns, 0)
         starts = {e: p for e, p in self.init.items() if e != self.root and e not in self.in_place}
         structure = [(0.0, 0.0)] + [tuple(self.target[m][:2]) for m in sorted(self.in_place, key=id_key)]
         tracks, nodes, t_join = join_grid(starts, grid, kin, w, root_nodes, structure=structure)
@@ -147,10 +155,35 @@ class _Planner:
             tb = tracks[e]
             self.ent[e] = _Entity(nodes[e], axis_of(tb.pose[2]), self.k_join, tb)
             self.res.set_idle(e, nodes[e], self.k_join)
-        enclosed = _enclosed(grid, self.target, self.r)
+        final = [self.docked_nodes(t) for t in self.target.values()]
+        enclosed = _enclosed(grid, self.target, set().union(*(f[0] for f in final)), set().union(*(f[1] for f in final)))
         for e in sorted(self.ent, key=id_key):
             if self.ent[e].node in enclosed:
                 self.evacuate(e, set())
+
+    def docked_nodes(self, target) -> tuple:
+        """(held nodes, walled edges, no-turn nodes) of a docked module at ``target``: where a grid module
+        would come within the clearance of its square standing, driving, or turning in place."""
+        grid, c = self.grid, self.grid.cell
+        i0, j0 = math.floor(target[0] / c), math.floor(target[1] / c)
+        key = (round(target[0] - i0 * c, 9), round(target[1] - j0 * c, 9))
+        pattern = self._patterns.get(key)
+        if pattern is None:  # the sets relative to the cell the target is in: the same for every such offset
+            local = Grid(c, (-6, -6), (7, 7))
+            square = Region.square(key[0], key[1], self.width)
+            ij = local.ij
+            pattern = self._patterns[key] = (
+                [ij(n) for n in stand_nodes(local, square, self.width, self.clearance)],
+                [(ij(u), ij(v)) for u, v in wall_edges(local, square, self.width, self.clearance)],
+                [ij(n) for n in turn_nodes(local, square, self.width, self.clearance)])
+
+        def at(ij):
+            return grid.node(ij[0] + i0, ij[1] + j0)
+        held = {n for n in map(at, pattern[0]) if n is not None}
+        walls = {(min(u, v), max(u, v)) for u, v in ((at(a), at(b)) for a, b in pattern[1])
+                 if u is not None and v is not None}
+        turns = {n for n in map(at, pattern[2]) if n is not None}
+        return held, walls, turns
 
     # -- moving idle entities out of the way ------------------------------------------------------------
     def follow(self, e, path):
@@ -170,7 +203,7 @@ class _Planner:
         res, grid = self.res, self.grid
         ent = self.ent[e]
         cands = []
-        for v, _ in breadth_first(grid, ent.node, lambda v: v not in res.structure):
+        for v, _ in breadth_first(grid, ent.node, lambda v: v not in res.structure, walls=res.walls):
             d = res.idle.get(v)
             if v != ent.node and v not in self.zone and v not in avoid and (d is None or d[0] == e) \
                     and res.forever_free(v, ent.since, (e,)):  # nobody passes there later either
@@ -183,7 +216,7 @@ class _Planner:
         path = next((p for p in paths if p is not None), None)
         if path is None and cands:
             since, built = ent.since, res.structure
-            field = distance_field(grid, cands, (v for v, k in built.items() if k <= since))
+            field = distance_field(grid, cands, (v for v, k in built.items() if k <= since), res.walls_at(since))
             if field[ent.node] >= 0:
                 path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
                               lambda k, p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=30000,
@@ -199,7 +232,7 @@ class _Planner:
     def push_along(self, e, goal, owners) -> list:
         """Idle entities on a shortest static path from ``e`` to ``goal``: move them away (Push)."""
         res, grid = self.res, self.grid
-        for u, prev in breadth_first(grid, self.ent[e].node, lambda v: v not in res.structure):
+        for u, prev in breadth_first(grid, self.ent[e].node, lambda v: v not in res.structure, walls=res.walls):
             if u == goal:
                 break
         else:
@@ -234,23 +267,24 @@ class _Planner:
         c, om, v, va = kin.cell, kin.turn_rate, kin.speed, kin.approach_speed
         q, half = (math.pi / 2) / om, math.pi / om
         t0 = k * tau
+        d = lane.stage  # the approach (and the helper's push) is d metres long
         leg = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v
         s_lo, s_hi = t0 + leg, t0 + q + leg + half  # at S, turned to the target heading
         if helper is None:
-            dock_hi = max(s_hi, t_ready) + c / va + kin.dock_time
+            dock_hi = max(s_hi, t_ready) + d / va + kin.dock_time
             spans = [(t0, s_hi), (s_lo, dock_hi)]
             end_hi = dock_hi
         else:
-            h = helper_points(lane.target, lane.normal, w, c)[0]
+            h = helper_points(lane.target, lane.normal, w, c, d)[0]
             hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
             at_h_lo, at_h_hi = s_lo + hleg, s_hi + q + hleg + half
             pick_lo = at_h_lo + c / va + kin.dock_time
             pick_hi = at_h_hi + c / va + kin.dock_time
             push_lo, push_hi = max(pick_lo, t_ready), max(pick_hi, t_ready)
-            dock_lo = push_lo + c / va + kin.dock_time
-            dock_hi = push_hi + c / va + kin.dock_time
+            dock_lo = push_lo + d / va + kin.dock_time
+            dock_hi = push_hi + d / va + kin.dock_time
             rel_lo, rel_hi = dock_lo + kin.dock_time, dock_hi + kin.dock_time
-            end_hi = rel_hi + 2 * c / v + q + hleg + q / 2
+            end_hi = rel_hi + (c + d) / v + q + hleg + q / 2
             spans = [(t0, s_hi), (s_lo, dock_hi), (t0, at_h_hi), (at_h_lo, rel_hi), (rel_lo, end_hi)]
         steps = [(math.floor(a / tau + 1e-9), math.ceil(b / tau - 1e-9)) for a, b in spans]
         return steps, math.ceil(dock_hi / tau - 1e-9), math.ceil(end_hi / tau - 1e-9)
@@ -260,7 +294,10 @@ class _Planner:
         res = self.res
         owners = (m,) if helper is None else (m, helper)
         phases = [sorted(n) for n in self.phase_nodes[m]]
+        turns = [sorted(n) for n in self.phase_turns[m]]
         struct = sorted(self.structure[m])
+        struct_turns = sorted(self.structure_turns[m])
+        struct_walls = sorted(self.structure_walls[m])
         lane = self.order.lanes[m]
         arrive = [lane.node] if helper is None else [lane.node, lane.helper_node]  # entered just before k
         leave = self.turn_steps + 2  # the helper parks at its node after the action: time to turn and go
@@ -270,9 +307,14 @@ class _Planner:
             bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps) for node in nodes
                         for kk in [res.clash(node, k0, k1, owners)] if kk is not None), None)
             if bad is None:
+                bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps) for node in nodes
+                            for kk in [res.turn_clash(node, k0, k1, owners)] if kk is not None), None)
+            if bad is None:
                 if all(res.open(g, k - 1, k, owners) for g in arrive) \
                         and (helper is None or res.open(lane.helper_node, k_end, k_end + leave, owners)) \
-                        and all(res.forever_free(n, k_struct, owners) for n in struct):
+                        and all(res.forever_free(n, k_struct, owners) for n in struct) \
+                        and all(res.never_turned(n, k_struct, owners) for n in struct_turns) \
+                        and all(res.never_crossed(e, k_struct, owners) for e in struct_walls):
                     return k
                 k += 1
             else:
@@ -323,7 +365,8 @@ class _Planner:
             if best is not None:
                 return best
             since, built = ent.since, res.structure
-            field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since))
+            field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since),
+                                                       res.walls_at(since))
         return attempt(30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
 
     def dock(self, m):
@@ -372,9 +415,9 @@ class _Planner:
                 if k_a > k_w and held and self.res.open(legs[0][1], k_w, k_a, (legs[0][0],)) \
                         and not _passes(path, legs[0][1], k_w, k_a) and self.window(m, helper, k_a, t_ready) == k_a:
                     # the partner is already there: it waits a little longer, the window opens on arrival
-                    first, entries, idle = held[0]
+                    first, entries, idle, turned = held[0]
                     self.res.hold(legs[0][1], k_w, k_a, (first,))
-                    held[0] = (first, entries + [(legs[0][1], k_w, k_a)], idle)
+                    held[0] = (first, entries + [(legs[0][1], k_w, k_a)], idle, turned)
                     k_w = k_a
                 if k_a > k_w:
                     problem = ("late", k_a)
@@ -419,20 +462,27 @@ class _Planner:
         """Hold a grid path and the wait at its end till step ``k_w``; the mover leaves its idle node."""
         idle = self.res.clear_idle(e, path[0][0])
         entries = [] if idle is None else [(idle[0], idle[1], path[0][0])]
-        for (k1, n1, _), (k2, n2, _) in itertools.pairwise(path):
+        turned = []
+        for (k1, n1, a1), (k2, n2, a2) in itertools.pairwise(path):
             entries.append((n1, k1, k2))
             if n2 != n1:
                 entries.append((n2, k1, k2))
+            elif a2 != a1:
+                turned.append((n1, k1, k2))
         entries.append((path[-1][1], path[-1][0], k_w))
         for n, k0, k1 in entries[1 if idle else 0:]:
             self.res.hold(n, k0, k1, (e,))
-        return e, entries, idle
+        for n, k0, k1 in turned:
+            self.res.hold_turn(n, k0, k1, (e,))
+        return e, entries, idle, turned
 
     def unhold(self, held):
         """Undo :meth:`hold_path`."""
-        e, entries, idle = held
+        e, entries, idle, turned = held
         for n, k0, k1 in entries:
             self.res.release(n, k0, k1, e)
+        for n, k0, k1 in turned:
+            self.res.release_turn(n, k0, k1, e)
         if idle is not None:
             self.res.set_idle(e, idle[0], idle[1])
 
@@ -463,7 +513,7 @@ class _Planner:
         t = lane.target
         mb = self.to_staging(m)
         hb = self.ent[helper].track
-        hx, px, home = helper_points(t, lane.normal, w, kin.cell)
+        hx, px, home = helper_points(t, lane.normal, w, kin.cell, lane.stage)
         hb.wait_until(mb.t)
         hb.face_towards(hx[0], hx[1], kin.turn_rate)
         hb.drive_to(hx[0], hx[1], kin.speed)
@@ -504,10 +554,14 @@ class _Planner:
         steps, k_struct, k_end = self.timeline(m, helper, k_w, t_ready)
         if math.ceil(docked / tau - 1e-9) > k_struct or math.ceil(end / tau - 1e-9) > k_end:
             raise AssertionError("manoeuvre outlasts its window")  # pragma: no cover - bounds are worst cases
-        for nodes, (k0, k1) in zip(self.phase_nodes[m], steps):
+        for nodes, turns, (k0, k1) in zip(self.phase_nodes[m], self.phase_turns[m], steps):
             for node in nodes:
                 res.hold(node, k0, k1, owners, offgrid=True)
+            for node in turns:
+                res.forbid_turns(node, k0, k1, owners)
         res.add_structure(self.structure[m], k_struct)
+        res.add_noturn(self.structure_turns[m], k_struct)
+        res.add_walls(self.structure_walls[m], k_struct)
         self.ent[m].node = None
         if helper is not None:
             ent = self.ent[helper]
@@ -563,36 +617,64 @@ def _passes(path, node, k0, k1) -> bool:
     return path[-1][1] == node and path[-1][0] < k1
 
 
-def _conflicts(phases: dict, width: float) -> list:
-    """Pairs ``((m, i), (k, j))`` of phases of two actions whose paths come closer than ``width`` (m)."""
-    segs, owner = [], []
-    for m, ps in phases.items():
-        for i, p in enumerate(ps):
-            for a, b in itertools.pairwise(p):
-                segs.append((a, b))
-                owner.append((m, i))
-    if not segs:
+def _conflicts(regions: dict, gap: float) -> list:
+    """Pairs ``((m, i), (k, j))`` of phases of two actions whose swept regions come within ``gap`` (m).
+
+    Every region is cut into its primitives (rectangles, axis-aligned or at a
+    heading, and the segments of its capsules); candidate pairs come from a
+    k-d tree on their centres, and each is tested exactly: rectangle against
+    rectangle (:func:`~smores_cli.core.separation.box_separation`), segment
+    against rectangle (in the rectangle's frame), segment against segment.
+    """
+    boxes, caps = [], []
+    for m in sorted(regions, key=id_key):
+        for i, x in enumerate(regions[m]):
+            boxes += [((m, i), (cx, cy, 0.0), (hx, hy)) for cx, cy, hx, hy in x.rects]
+            boxes += [((m, i), (cx, cy, th), (hx, hy)) for cx, cy, hx, hy, th in x.turned]
+            for pts, rho in x.capsules:
+                segs = [(pts[0], pts[0])] if len(pts) == 1 else list(itertools.pairwise(pts))
+                caps += [((m, i), a, b, rho) for a, b in segs]
+    owner = [r[0] for r in boxes] + [c[0] for c in caps]
+    if len(owner) < 2:
         return []
-    a, b = (np.array([s[k] for s in segs], dtype=float) for k in (0, 1))
-    half = float(np.linalg.norm(b - a, axis=1).max()) / 2
-    pairs = cKDTree((a + b) / 2).query_pairs(2 * half + width, output_type="ndarray")
+    bp = np.array([r[1] for r in boxes], dtype=float).reshape(-1, 3)
+    bh = np.array([r[2] for r in boxes], dtype=float).reshape(-1, 2)
+    ca = np.array([c[1] for c in caps], dtype=float).reshape(-1, 2)
+    cb = np.array([c[2] for c in caps], dtype=float).reshape(-1, 2)
+    cr = np.array([c[3] for c in caps], dtype=float)
+    centre = np.vstack([bp[:, :2], (ca + cb) / 2])
+    extent = np.concatenate([np.hypot(bh[:, 0], bh[:, 1]), np.linalg.norm(cb - ca, axis=1) / 2 + cr])
+    pairs = cKDTree(centre).query_pairs(2 * float(extent.max()) + gap, output_type="ndarray")
     index = {}
     who = np.array([index.setdefault(o[0], len(index)) for o in owner])
     pairs = pairs[who[pairs[:, 0]] != who[pairs[:, 1]]]
+    nb = len(boxes)
     i, j = pairs[:, 0], pairs[:, 1]
-    close = pairs[segment_gaps(a[i], b[i], a[j], b[j]) < width - 1e-9]
+    sep = np.full(len(pairs), np.inf)
+    bb = (i < nb) & (j < nb)
+    sep[bb] = box_separation(bp[i[bb]], bh[i[bb]], bp[j[bb]], bh[j[bb]])
+    cc = (i >= nb) & (j >= nb)
+    ci, cj = i[cc] - nb, j[cc] - nb
+    sep[cc] = segment_gaps(ca[ci], cb[ci], ca[cj], cb[cj]) - cr[ci] - cr[cj]
+    mixed = ~bb & ~cc
+    r_, c_ = np.minimum(i[mixed], j[mixed]), np.maximum(i[mixed], j[mixed]) - nb
+    cos, sin = np.cos(bp[r_, 2]), np.sin(bp[r_, 2])
+    a_local, b_local = (np.column_stack([cos * (x[c_, 0] - bp[r_, 0]) + sin * (x[c_, 1] - bp[r_, 1]),
+                                         -sin * (x[c_, 0] - bp[r_, 0]) + cos * (x[c_, 1] - bp[r_, 1])])
+                        for x in (ca, cb))
+    sep[mixed] = segment_box_distance(a_local, b_local, np.zeros(2), bh[r_]) - cr[c_]
     found = set()
-    for i, j in close:
-        u, v = owner[i], owner[j]
+    for a, b in pairs[sep < gap]:
+        u, v = owner[a], owner[b]
         found.add((u, v) if (id_key(u[0]), u[1]) <= (id_key(v[0]), v[1]) else (v, u))
     return sorted(found, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
 
 
-def _enclosed(grid, targets: dict, r: float) -> set:
-    """Nodes shut in by the finished structure (not reachable from the grid's border around it)."""
-    held = {n for t in targets.values() for n in grid.near(t[0], t[1], r)}
+def _enclosed(grid, targets: dict, held: set, walls: set) -> set:
+    """Nodes shut in by the finished structure (not reachable from the grid's border around it); ``held``
+    and ``walls``: the nodes and edges the finished structure keeps modules off."""
     outside = set()
-    flood(grid, sorted(grid.border()), lambda n: n not in held, outside)
+    flood(grid, sorted(grid.border()), lambda n: n not in held, outside, walls)
     pts = np.array([t[:2] for t in targets.values()])
     (i0, j0), (i1, j1) = np.floor(pts.min(axis=0) / grid.cell), np.ceil(pts.max(axis=0) / grid.cell)
     inside = (grid.node(i, j) for i in range(int(i0), int(i1) + 1) for j in range(int(j0), int(j1) + 1))

@@ -6,7 +6,8 @@ helpers) starting close together may not be able to do this at the same time,
 so the legs run in a few *slots* of equal length: a module stands at its
 start before its slot and at its node after it.  Nodes and slots are chosen
 greedily (nearest node first, earliest slot first); every pair of legs is
-checked exactly with :func:`smores_cli.motion.primitives.min_distance`.  Modules that
+checked as swept squares (:func:`smores_cli.core.separation.tracks_clear`:
+no interpenetration, and the clearance from modules in place).  Modules that
 touch (a reconfiguration's undocked ones) first step apart by clearance moves
 (:mod:`smores_cli.motion.clearance`).
 """
@@ -18,13 +19,14 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from smores_cli.core import PlanningError
+from smores_cli.core import PlanningError, tracks_clear
 
 from .clearance import clearance_moves, packed
-from .primitives import TrackBuilder, min_distance
+from .primitives import TrackBuilder
 
 __all__ = ["axis_heading", "axis_of", "join_grid"]
 
+_PENETRATION = 2.5e-4  # m two moving squares may touch by: half the checker's allowance
 
 def axis_heading(theta: float) -> float:
     """The heading along a grid axis nearest ``theta`` (rad, unwrapped)."""
@@ -99,7 +101,7 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
 def _slots(ids, starts, prefix, t0, structure, grid, kin, width, blocked, radius, slot, counts):
     """The first of ``counts`` slots that works: ``(joined, None)``, else ``(None, id)`` of one that cannot join.
 
-    Legs keep w from each other and from the ``structure`` (centres, m) standing in place.
+    Legs keep the squares apart, and the clearance from the ``structure`` (centres, m) standing in place.
     """
     xy = np.array([starts[e][:2] for e in ids], dtype=float)
     kd = cKDTree(xy)
@@ -125,7 +127,7 @@ def _try(ids, starts, prefix, t0, kd, near, fixed, grid, kin, width, blocked, ra
     tracks, nodes, arrays = {}, {}, {}
     for idx, e in enumerate(ids):
         x, y, th = starts[e]
-        others = [arrays[ids[j]] for j in near[idx] if ids[j] in arrays] + fixed[idx]
+        others = [arrays[ids[j]] for j in near[idx] if ids[j] in arrays]
         best = None
         # nodes not within w of another entity's start first, so that nobody is shut in at its start
         cands = [n for n in grid.near(x, y, radius) if n not in taken]
@@ -140,7 +142,8 @@ def _try(ids, starts, prefix, t0, kd, near, fixed, grid, kin, width, blocked, ra
                 tb.turn_to(axis_heading(tb.pose[2]), kin.turn_rate)
                 tb.wait_until(t_end)
                 arr = tb.array()
-                if all(min_distance(arr, o)[0] >= width - 1e-9 for o in others):
+                if all(tracks_clear(arr, o, width, -_PENETRATION) for o in others) and \
+                        all(tracks_clear(arr, f, width, kin.clearance, relaxed=True) for f in fixed[idx]):
                     best = (node, tb, arr)
                     break
             if best:

@@ -18,6 +18,15 @@ not on the grid (a docked module, a docking manoeuvre) hold every node within
 ``r = sqrt(w^2 + (c/2)^2)`` of them: a centre on an edge whose two end nodes lie
 outside that radius is at least ``w`` from them.
 
+Squares, not points (safety contract v2).  A module on the grid is an
+axis-aligned square of side w; turning in place it sweeps the disc of radius
+w / sqrt(2).  Two squares at neighbouring nodes (c >= w apart) are disjoint;
+two discs one cell apart are not, so a module turns at a node only while
+nobody turns at it or at a neighbour (*turning* holds).  What is off the grid
+(docked modules, manoeuvres) keeps modules away by exact node sets
+(:mod:`smores_cli.motion.footprints`): the nodes it holds, and the nodes at
+which nobody may turn (*no-turn* nodes).
+
 Holders are *busy* (a step interval: a module on the grid), *off-grid* (a
 step interval: a docking manoeuvre, or a virtual node standing for a pair of
 manoeuvres that must not overlap in time), *idle* (a module standing at a node
@@ -151,21 +160,23 @@ class Grid:
         return abs(ai - bi), abs(aj - bj)
 
 
-def flood(grid: Grid, seeds, passable, reached: set) -> list:
-    """Grow ``reached`` from ``seeds`` over nodes where ``passable(node)``; return the nodes added, in order."""
+def flood(grid: Grid, seeds, passable, reached: set, walls=None) -> list:
+    """Grow ``reached`` from ``seeds`` over nodes where ``passable(node)``, not across the edges in ``walls``
+    (pairs ``(u, v)``, u < v); return the nodes added, in order."""
     added = [n for n in dict.fromkeys(seeds) if n not in reached and passable(n)]
     reached.update(added)
     queue = deque(added)
     while queue:
-        for v in grid.neighbours(queue.popleft()):
-            if v not in reached and passable(v):
+        u = queue.popleft()
+        for v in grid.neighbours(u):
+            if v not in reached and passable(v) and not (walls and (min(u, v), max(u, v)) in walls):
                 reached.add(v)
                 added.append(v)
                 queue.append(v)
     return added
 
 
-def breadth_first(grid: Grid, start: int, passable):
+def breadth_first(grid: Grid, start: int, passable, walls=None):
     """Nodes reachable from ``start`` over ``passable`` nodes, nearest first.
 
     Yields ``(node, prev)``: ``prev`` maps every node seen so far to the one it
@@ -176,12 +187,12 @@ def breadth_first(grid: Grid, start: int, passable):
         u = queue.popleft()
         yield u, prev
         for v in grid.neighbours(u):
-            if v not in prev and passable(v):
+            if v not in prev and passable(v) and not (walls and (min(u, v), max(u, v)) in walls):
                 prev[v] = u
                 queue.append(v)
 
 
-def distance_field(grid: Grid, goals, blocked) -> list:
+def distance_field(grid: Grid, goals, blocked, walls=()) -> list:
     """Steps from every node to the nearest of ``goals`` (a node or nodes) avoiding the ``blocked`` nodes
     (breadth first, scipy's csgraph); -1 where none can be reached.
 
@@ -195,6 +206,10 @@ def distance_field(grid: Grid, goals, blocked) -> list:
     ok[seeds] = True
     u, v = grid.edges()
     keep = ok[u] & ok[v]
+    if walls:
+        wall = np.array(sorted(walls), dtype=np.int64).reshape(-1, 2)
+        key = np.minimum(u, v).astype(np.int64) * grid.size + np.maximum(u, v)
+        keep &= ~np.isin(key, wall[:, 0] * grid.size + wall[:, 1])
     graph = csr_matrix((np.ones(int(keep.sum())), (u[keep], v[keep])), shape=(grid.size, grid.size))
     dist = dijkstra(graph, directed=False, unweighted=True, indices=seeds, min_only=True)
     return np.where(np.isfinite(dist), dist, -1).astype(int).tolist()
@@ -212,9 +227,16 @@ class Reservations:
         that keep two manoeuvres apart in time.
     """
 
-    def __init__(self, nodes: int, virtual: int = 0):
+    def __init__(self, nodes: int, virtual: int = 0, adjacent=None):
         self.nodes = nodes
         self.size = nodes + virtual
+        # turning in place sweeps a disc of radius w / sqrt(2): two such discs one cell apart overlap
+        self.adjacent = adjacent if adjacent is not None else [[] for _ in range(nodes)]
+        self.turning: dict = {}    # k * size + node -> owners turning in place at node (on the grid)
+        self.last_turn: dict = {}  # node -> last turning step
+        self.offturn: dict = {}    # k * size + node -> owners of manoeuvres near which nobody else may turn
+        self.noturn: dict = {}     # node -> first step from which nobody may turn there (next to structure)
+        self.walls: dict = {}      # (u, v), u < v -> first step from which nobody drives between u and v
         self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
@@ -246,6 +268,96 @@ class Reservations:
             d = idle(node)
             return d is None or d[0] == owner or d[1] > k
         return free
+
+    def turn_free_for(self, owner):
+        """``turn_free(node, k)``: whether ``owner`` may turn in place at ``node`` during step ``k``.
+
+        Nobody else turns at the node or one cell from it, no manoeuvre near it
+        forbids turns then, and no structure is within reach of the disc.
+        """
+        size = self.size
+        turning, offturn, noturn, adjacent = self.turning.get, self.offturn.get, self.noturn.get, self.adjacent
+
+        def turn_free(node: int, k: int) -> bool:
+            s = noturn(node)
+            if s is not None and s <= k:
+                return False
+            key = k * size + node
+            v = offturn(key)
+            if v is not None and owner not in v:
+                return False
+            v = turning(key)
+            if v is not None and owner not in v:
+                return False
+            for m in adjacent[node]:
+                v = turning(k * size + m)
+                if v is not None and owner not in v:
+                    return False
+            return True
+        return turn_free
+
+    def hold_turn(self, node: int, k0: int, k1: int, owners: tuple):
+        """``owners`` turn in place at ``node`` during steps ``[k0, k1)``."""
+        for k in range(k0, k1):
+            key = k * self.size + node
+            v = self.turning.get(key)
+            self.turning[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+        if k1 > k0 and self.last_turn.get(node, -1) < k1 - 1:
+            self.last_turn[node] = k1 - 1
+
+    def release_turn(self, node: int, k0: int, k1: int, owner):
+        """Undo ``owner``'s :meth:`hold_turn`."""
+        for k in range(k0, k1):
+            key = k * self.size + node
+            v = self.turning.get(key)
+            if v is not None:
+                rest = tuple(o for o in v if o != owner)
+                if rest:
+                    self.turning[key] = rest
+                else:
+                    del self.turning[key]
+
+    def turn_clash(self, node: int, k0: int, k1: int, owners) -> int | None:
+        """First step in ``[k0, k1)`` at which somebody but ``owners`` turns at ``node`` (a manoeuvre's
+        no-turn node), else ``None``."""
+        return self._taken(self.turning, node, k0, k1, owners)
+
+    def forbid_turns(self, node: int, k0: int, k1: int, owners: tuple):
+        """Nobody but ``owners`` may turn at ``node`` during steps ``[k0, k1)`` (a manoeuvre passes near)."""
+        for k in range(k0, k1):
+            key = k * self.size + node
+            v = self.offturn.get(key)
+            self.offturn[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+
+    def never_turned(self, node: int, k: int, owners=()) -> bool:
+        """Nobody but ``owners`` turns at ``node`` at step ``k`` or later."""
+        return self._taken(self.turning, node, k, self.last_turn.get(node, -1) + 1, owners) is None
+
+    def add_walls(self, edges, since: int):
+        """From step ``since`` on nobody drives along ``edges`` (pairs u < v: a docked square is in reach)."""
+        for e in edges:
+            if self.walls.get(e, math.inf) > since:
+                self.walls[e] = since
+
+    def walls_at(self, k: int) -> set:
+        """The edges walled off at step ``k``."""
+        return {e for e, since in self.walls.items() if since <= k}
+
+    def never_crossed(self, edge, k: int, owners=()) -> bool:
+        """Nobody but ``owners`` drives along ``edge`` (holds both its nodes in one step) at step ``k`` or later."""
+        u, v = edge
+        size = self.size
+        for kk in range(k, min(self.last.get(u, -1), self.last.get(v, -1)) + 1):
+            a, b = self.busy.get(kk * size + u), self.busy.get(kk * size + v)
+            if a is not None and b is not None and any(o in b and o not in owners for o in a):
+                return False
+        return True
+
+    def add_noturn(self, nodes, since: int):
+        """From step ``since`` on nobody turns at ``nodes`` (a docked module's square is within reach)."""
+        for n in nodes:
+            if self.noturn.get(n, math.inf) > since:
+                self.noturn[n] = since
 
     def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
@@ -372,6 +484,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     """
     nj = grid.nj
     free = res.free_for(owner)
+    turn_free = res.turn_free_for(owner)
+    walls = res.walls.get
     if isinstance(goal, int):
         gi, gj = divmod(goal, nj)
 
@@ -405,6 +519,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     expansions = 0
     pop, push, along = heapq.heappop, heapq.heappush, grid.along
     turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
+    turn_all = range(turn_steps)  # and every step of it clear of other turns and of structure near the disc
     while heap:
         state = pop(heap)[3]
         ka, n = divmod(state, size)
@@ -426,8 +541,11 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         succ = [(base + n, n, a, k1)]
         for m in along[a][n]:
             if m is not None and free(m, k) and (field is None or field[m] >= 0):
+                w = walls((n, m) if n < m else (m, n))
+                if w is not None and w <= k:
+                    continue
                 succ.append((base + m, m, a, k1))
-        if not turn_wait or all(free(n, k + dk) for dk in turn_wait):
+        if all(free(n, k + dk) for dk in turn_wait) and all(turn_free(n, k + dk) for dk in turn_all):
             kt = k + turn_steps
             succ.append(((2 * kt + 1 - a) * size + n, n, 1 - a, kt))
         for st, sn, sa, sk in succ:

@@ -3,17 +3,18 @@
 All in m_tau's frame, metres.  For module m docking to parent p:
 
 * ``T`` is m's target centre, ``n`` the unit normal of p's face (from p to m);
-* the *staging point* is ``S = T + c n``, one cell out along the normal;
+* the *staging point* is ``S = T + k c n``, one cell out along the normal
+  (k = 1), or two or three where the square turning at one cell would
+  sweep into a module already docked (safety contract v2);
 * the module reaches S from a *staging node* G of the routing grid (a short
   straight leg), turns to its target heading there (the pose adjustment of
   Eq. 6, planned as its ideal outcome y' = theta' = 0) and approaches straight
-  along ``-n`` with the heading held, ``c`` metres at ``approach_speed``.
+  along ``-n`` with the heading held, ``k c`` metres at ``approach_speed``.
 
 When m docks with a LEFT/RIGHT face (Sec. 5.3.3) it cannot drive along
 ``n``: it drives itself to S and turns there; a helper comes from its own
-staging node G_h to ``H = T + (w + 2c) n``, approaches to ``T + (w + c) n``
-(its TOP against m's outer face), docks, lifts m and pushes it the last cell
-home, undocks and backs off to H.  So the module's own wheels do the long
+staging node G_h to ``H = S + (w + c) n``, approaches to ``S + w n``
+(its TOP against m's outer face), docks, lifts m and pushes it home, undocks and backs off to H.  So the module's own wheels do the long
 travel and the helper only does the sideways push.
 """
 
@@ -22,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .footprints import Region
 
 __all__ = ["Lane", "helper_points", "lane_points"]
 
@@ -39,7 +42,8 @@ class Lane:
     normal : ndarray (2,)
         Unit normal of the parent's face, pointing at the target.
     staging : ndarray (2,)
-        S = T + c n.
+        S = T + k c n, k = 1, 2 or 3 cells out (farther where a turn one cell out would sweep into
+        a module docked before).
     node : int
         Staging node G (routing-grid node number).
     helper_node : int or None
@@ -54,6 +58,11 @@ class Lane:
     node: int
     helper_node: int | None = None
 
+    @property
+    def stage(self) -> float:
+        """|S - T|, metres: how far out the module stages (the approach's length)."""
+        return float(np.linalg.norm(self.staging - self.target[:2]))
+
     def phases(self, grid, width: float, cell: float) -> list:
         """Polylines swept by the action's phases, in order (metres).
 
@@ -64,22 +73,45 @@ class Lane:
         t = self.target[:2]
         out = [np.array([grid.xy(self.node), self.staging]), np.array([self.staging, t])]
         if self.helper_node is not None:
-            h, _, home = helper_points(t, self.normal, width, cell)
+            h, _, home = helper_points(t, self.normal, width, cell, self.stage)
             gh = grid.xy(self.helper_node)
             out += [np.array([gh, h]), np.array([h, home]), np.array([home, h, gh])]
         return out
 
 
-def helper_points(target: np.ndarray, normal: np.ndarray, width: float, cell: float) -> tuple:
+    def regions(self, grid, width: float, cell: float) -> list:
+        """What each phase of :meth:`phases` sweeps, as a :class:`~smores_cli.motion.footprints.Region`.
+
+        Legs between a grid node and a staging point are turned into at one end,
+        driven along their direction and turned out of at the other
+        (:meth:`~smores_cli.motion.footprints.Region.leg`).  Approaches and
+        the helper's push and back-off run along the face normal (a grid axis)
+        with the heading held: axis-aligned rectangles.
+        """
+        t = self.target[:2]
+        out = [Region.leg(grid.xy(self.node), self.staging, width), Region.lane(self.staging, t, width)]
+        if self.helper_node is not None:
+            h, _, home = helper_points(t, self.normal, width, cell, self.stage)
+            gh = grid.xy(self.helper_node)
+            out += [Region.leg(gh, h, width), Region.lane(h, home, width),
+                    Region.lane(home, h, width) | Region.leg(h, gh, width)]
+        return out
+
+
+def helper_points(target: np.ndarray, normal: np.ndarray, width: float, cell: float,
+                  stage: float | None = None) -> tuple:
     """(H, P, home) of a helped action: where the helper stages, where it docks to the module, and where
-    it is when the module is home (T + (w + 2c) n, T + (w + c) n, T + w n; metres)."""
+    it is when the module is home (T + (w + d + c) n, T + (w + d) n, T + w n; metres), the module staged
+    ``stage`` = d metres out (default one cell)."""
     t = np.asarray(target[:2], dtype=float)
-    return t + (width + 2 * cell) * normal, t + (width + cell) * normal, t + width * normal
+    d = cell if stage is None else stage
+    return t + (width + d + cell) * normal, t + (width + d) * normal, t + width * normal
 
 
-def lane_points(target: np.ndarray, parent: np.ndarray, cell: float, width: float) -> tuple:
-    """(normal, S, H) of an action: the face normal, staging point and helper staging point."""
+def lane_points(target: np.ndarray, parent: np.ndarray, cell: float, width: float, cells: int = 1) -> tuple:
+    """(normal, S, H) of an action: the face normal, the staging point ``cells`` cells out and the helper
+    staging point."""
     d = np.asarray(target[:2], dtype=float) - np.asarray(parent[:2], dtype=float)
     n = d / np.linalg.norm(d)
     t = np.asarray(target[:2], dtype=float)
-    return n, t + cell * n, helper_points(t, n, width, cell)[0]
+    return n, t + cells * cell * n, helper_points(t, n, width, cell, cells * cell)[0]

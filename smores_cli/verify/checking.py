@@ -31,16 +31,23 @@ only the data model, the geometry helpers, numpy and scipy):
     root split of Algorithm 2, Sec. 5.2); in ``"paper"`` mode a group starts
     only when the previous group is docked.
 ``collision``
-    at every instant every two entities' centres are at least the module
-    width w apart (Sec. 4.2: d_ij >= w), up to ``tolerance``; a helper and
-    the module it carries (from the schedule's ``pickup`` to ``release``)
-    are one body and exempt from each other.
+    safety contract v2: every module and helper is a square of side w at its
+    pose; at every instant, turns included, no two squares interpenetrate by
+    more than :data:`PENETRATION` (0.5 mm: touching faces are contact, not
+    collision); a helper and the module it carries (from the schedule's
+    ``pickup`` to ``release``) are one rigid body and exempt from each other;
+    a body moving while it is not docking keeps ``clearance``
+    (:data:`CLEARANCE`, 10 mm) from every docked module, or, inside that
+    margin (backing out after a dock), comes no closer.  Sec. 4.2's
+    ``d_ij >= w`` on centres alone is not enough: two squares at different
+    headings overlap at centre distances up to w sqrt(2).
 
 Motion model.  A route is piecewise linear in (x, y, theta) between its rows;
 before its first row and after its last row the entity stands still.  Theta is
 read literally, so a segment turns by ``wrap_angle(theta_1 - theta_0)``.
 
-The collision test (exact, no time sampling) is :mod:`.collisions`.
+The collision test (swept squares with a proven bound, no time sampling) is
+:mod:`.collisions`, on the geometry of :mod:`smores_cli.core.separation`.
 """
 
 from __future__ import annotations
@@ -50,13 +57,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smores_cli.core import SCHEDULES, Plan, id_key, overlapping, wrap_angle
+from smores_cli.core import (
+    SCHEDULES,
+    SLACK,
+    Plan,
+    id_key,
+    lowest_separations,
+    overlapping,
+    square_separation,
+    wrap_angle,
+)
 
-from .collisions import clip_route, close_pairs, closest_approach, usable_route
+from .collisions import closest_approach, near_segments, usable_route
 
 __all__ = [
+    "CLEARANCE",
     "DOCK_TOLERANCE",
     "KINDS",
+    "MARGIN_SLACK",
+    "PENETRATION",
     "POSE_TOLERANCE",
     "TELEPORT_SECONDS",
     "Violation",
@@ -102,7 +121,7 @@ class Violation:
     time: float | None
 
 
-def check_plan(plan: Plan, tolerance: float = 1e-6) -> tuple:
+def check_plan(plan: Plan, tolerance: float = 1e-6, clearance: float | None = None) -> tuple:
     """Check a routed plan against the safety contract of Sec. 5.2-5.3.
 
     Parameters
@@ -112,8 +131,11 @@ def check_plan(plan: Plan, tolerance: float = 1e-6) -> tuple:
     tolerance : float
         Slack in metres (seconds for times): on t = 0, on the speed and turn
         limits (metres or radians per segment), on the order of events, and
-        on the module width in the collision test.  Pose comparisons use
+        on the separations in the collision test.  Pose comparisons use
         ``max(POSE_TOLERANCE, tolerance)``.
+    clearance : float, optional
+        Metres a moving body keeps from docked modules away from its own
+        docking (default :data:`CLEARANCE`; 0 checks interpenetration only).
 
     Returns
     -------
@@ -123,7 +145,7 @@ def check_plan(plan: Plan, tolerance: float = 1e-6) -> tuple:
     """
     if plan.choreography is None:
         return (Violation("route", "the plan has no routes", (), None),)
-    ctx = _Context(plan, float(tolerance))
+    ctx = _Context(plan, float(tolerance), CLEARANCE if clearance is None else float(clearance))
     found = []
     for check in (_check_routes, _check_start, _check_end, _check_kinematics, _check_schedule,
                   _check_order, _check_collisions):
@@ -134,9 +156,9 @@ def check_plan(plan: Plan, tolerance: float = 1e-6) -> tuple:
     return tuple(v for _, v in indexed)
 
 
-def first_violation(plan: Plan, tolerance: float = 1e-6) -> Violation | None:
+def first_violation(plan: Plan, tolerance: float = 1e-6, clearance: float | None = None) -> Violation | None:
     """The first of :func:`check_plan`'s violations, or ``None`` for a valid plan."""
-    found = check_plan(plan, tolerance)
+    found = check_plan(plan, tolerance, clearance)
     return found[0] if found else None
 
 
@@ -146,8 +168,9 @@ def first_violation(plan: Plan, tolerance: float = 1e-6) -> Violation | None:
 class _Context:
     """What every check needs: entities, labels, poses and the routes as arrays."""
 
-    def __init__(self, plan: Plan, tolerance: float):
+    def __init__(self, plan: Plan, tolerance: float, clearance: float):
         a = plan.assignment
+        self.clearance = clearance
         self.plan = plan
         self.choreography = plan.choreography
         self.kinematics = plan.choreography.kinematics
@@ -488,54 +511,201 @@ def _group_barriers(ctx: _Context) -> list:
 
 
 def _check_collisions(ctx: _Context) -> list:
-    """Every pair of centres at least w - tolerance apart at every instant (Sec. 4.2)."""
+    """The square bodies never interpenetrate, and moving bodies keep the clearance from the structure.
+
+    Every module and helper is a square of side w at its pose.  At every
+    instant any two squares are apart or touching (signed separation at least
+    ``-PENETRATION``); a helper and the module it carries (from ``pickup`` to
+    ``release``) are one rigid body, exempt from each other.  A body that moves
+    while it is not docking (a module before its ``approach``, a helper outside
+    its ``start``..``release`` span) keeps at least ``clearance`` from every
+    docked module (the root and every module after its ``docked`` time), or,
+    where it is already closer where its route segment starts (a helper
+    backing out of a lane, a module that started next to one), comes no
+    closer on that segment.  The
+    test is the swept one of :func:`~smores_cli.core.separation.lowest_separations`: exact
+    where bodies stand still, conservative within its resolution elsewhere.
+    """
     ids = [e for e in ctx.ids if e in ctx.usable]
-    w, tol = ctx.width, ctx.tol
-    limit = w - tol
-    if len(ids) < 2 or not limit > 0:
+    w = ctx.width
+    if len(ids) < 2 or not w > 0:
         return []
-    hits = close_pairs([ctx.shaped[e] for e in ids], limit, w + tol, float(ctx.kinematics.speed), w)
-    carried = _carried(ctx)
+    events = _events(ctx)
+    routes = [_with_rows(ctx.shaped[e], events.get(e, ())) for e in ids]
+    margin = max(ctx.clearance, 0.0)
+    seg = near_segments(routes, w * math.sqrt(2) + margin + ctx.tol, _fastest(routes), w)
+    if not len(seg):
+        return []
+    thr = _thresholds(ctx, ids, seg)
+    bad, sep, when, onset = lowest_separations(seg, w, thr)
+    worst = {}
+    for k, s_, t, t0 in zip(bad.tolist(), sep.tolist(), when.tolist(), onset.tolist()):
+        pair = (int(seg.i[k]), int(seg.j[k]))
+        old = worst.get(pair)
+        clearance = bool(thr[k] > -PENETRATION - ctx.tol)
+        first = t0 if old is None else min(old[3], t0)
+        if old is None or s_ < old[0] - 1e-12 or (s_ <= old[0] + 1e-12 and t < old[1]):
+            worst[pair] = (s_, t, clearance, first)
+        else:
+            worst[pair] = (*old[:3], first)
     out = []
-    for (i, j), (onset, dist, when) in hits.items():
+    for (i, j), (s_, t, clearance, first) in worst.items():
         a, b = ids[i], ids[j]
-        spans = carried.get(frozenset((a, b)))
-        if spans:
-            hit = _outside(ctx.shaped[a], ctx.shaped[b], spans, limit)
-            if hit is None:
-                continue
-            onset, dist, when = hit
-        out.append(Violation("collision", f"{ctx.label(a)} and {ctx.label(b)} come closer than the module width "
-                                          f"{w:g} m from t={onset:.3f} s, down to {dist:.4f} m at t={when:.3f} s",
-                             (a, b), float(onset)))
+        if s_ < 0:
+            what = f"overlap by {-s_ * 1000:.2f} mm at t={t:.3f} s (squares of side {w:g} m)"
+        else:
+            what = f"come within {s_ * 1000:.2f} mm of each other at t={t:.3f} s (clearance {ctx.clearance * 1000:g} mm)"
+        if first < t - 5e-4:
+            what += f", from t={first:.3f} s"
+        out.append(Violation("collision", f"{ctx.label(a)} and {ctx.label(b)} {what}", (a, b), float(first)))
     return out
 
 
-def _carried(ctx: _Context) -> dict:
-    """``{module, helper} -> [(pickup, release)]``: while a helper carries a module the two are one body
-    (docked, Sec. 5.3.3), exempt from the distance rule."""
-    spans = {}
+PENETRATION = 5e-4
+"""Metres two square bodies may interpenetrate (safety contract v2): contact, not collision."""
+
+CLEARANCE = 0.01
+"""Metres a moving body keeps from docked modules away from its own docking (``--clearance``)."""
+
+MARGIN_SLACK = SLACK
+"""Metres the clearance (and "no closer") rule is read with (0.05 mm): bodies sliding along exactly at the
+margin pass, as the swept test decides within its resolution (:data:`~smores_cli.core.separation.RESOLUTION`)."""
+
+
+def _fastest(routes) -> float:
+    """The fastest centre speed over all routes, m/s (sizes the broad phase's windows)."""
+    best = 0.0
+    for r in routes:
+        if len(r) > 1:
+            v = np.hypot(np.diff(r[:, 1]), np.diff(r[:, 2])) / np.diff(r[:, 0])
+            best = max(best, float(v.max()))
+    return best if best > 0 else 1.0
+
+
+def _events(ctx: _Context) -> dict:
+    """``id -> times`` (s) at which an entity's role changes: its schedule times, its helper spans."""
+    out = {}
     for s in ctx.choreography.schedule:
-        if s.helper is not None and s.pickup is not None and s.release is not None:
-            spans.setdefault(frozenset((s.module, s.helper)), []).append((float(s.pickup), float(s.release)))
-    return spans
+        for who, times in ((s.module, (s.start, s.approach, s.docked)),
+                           (s.helper, (s.start, s.pickup, s.release, s.docked))):
+            if who is not None:
+                out.setdefault(who, []).extend(float(t) for t in times
+                                               if isinstance(t, (int, float)) and math.isfinite(t))
+    return out
 
 
-def _outside(ra: np.ndarray, rb: np.ndarray, spans, limit: float):
-    """Least distance of two routes outside the carried ``spans``: (onset, distance, time) if below ``limit``."""
-    lo = min(ra[0, 0], rb[0, 0]) - 1.0
-    hi = max(ra[-1, 0], rb[-1, 0]) + 1.0
-    cuts, t = [], lo
-    for p, r in sorted(spans):
-        cuts.append((t, p))
-        t = max(t, r)
-    cuts.append((t, hi))
-    for t0, t1 in cuts:
-        if t1 - t0 <= 1e-9:
+def _with_rows(route: np.ndarray, times) -> np.ndarray:
+    """The same motion with extra rows at ``times`` strictly inside the route (pieces split there)."""
+    have = set(route[:, 0].tolist())
+    extra = np.unique([t for t in times if route[0, 0] < t < route[-1, 0] and t not in have])
+    if not len(extra):
+        return route
+    rows = np.column_stack([extra] + [np.interp(extra, route[:, 0], route[:, c]) for c in (1, 2, 3)])
+    merged = np.vstack([route, rows])
+    return merged[np.argsort(merged[:, 0], kind="stable")]
+
+
+def _spans(ctx: _Context) -> tuple:
+    """Per id: when it is docked (module or root), its docking spans, and the carried spans per pair.
+
+    Returns
+    -------
+    (docked, busy, carried) : tuple of dict
+        ``id -> time it is docked`` (the root: -inf), ``id -> [(t0, t1)]`` when a
+        body is docking (a module from its arrival at its staging point, where
+        it adjusts its pose and then approaches, on; a helper from its arrival
+        where its approach starts to ``release``), ``frozenset(module, helper) -> [(pickup, release)]``.
+    """
+    docked = {ctx.root: -math.inf}
+    busy, carried = {}, {}
+    kin = ctx.kinematics
+    for s in ctx.choreography.schedule:
+        times = [s.start, s.approach, s.docked, s.pickup, s.release]
+        if not all(t is None or (isinstance(t, (int, float)) and math.isfinite(t)) for t in times):
             continue
-        dist, when = closest_approach(clip_route(ra, t0, t1), clip_route(rb, t0, t1))
-        if dist < limit:
-            return when, dist, when
-    return None
+        docked[s.module] = min(docked.get(s.module, math.inf), float(s.docked))
+        if s.module in ctx.usable:
+            busy.setdefault(s.module, []).append((_arrived(ctx.shaped[s.module], float(s.approach)), math.inf))
+        if s.helper is not None and s.pickup is not None and s.helper in ctx.usable:
+            end = float(s.release) if s.release is not None else float(s.docked)
+            ready = float(s.pickup) - float(kin.dock_time) - float(kin.cell) / float(kin.approach_speed)
+            busy.setdefault(s.helper, []).append((_arrived(ctx.shaped[s.helper], ready), end))
+            if s.pickup is not None and s.release is not None:
+                carried.setdefault(frozenset((s.module, s.helper)), []).append((float(s.pickup), float(s.release)))
+    return docked, busy, carried
 
 
+def _arrived(route: np.ndarray, t: float) -> float:
+    """When the entity came to stand where it is at time t (s): the start of its turn in place there (the
+    pose adjustment of Sec. 5.3.2 at a staging point), or t if it is moving then."""
+    at = np.array([np.interp(t, route[:, 0], route[:, c]) for c in (1, 2)])
+    k = int(np.searchsorted(route[:, 0], t, side="right")) - 1
+    since = t
+    while k >= 0 and math.hypot(route[k, 1] - at[0], route[k, 2] - at[1]) <= 1e-6:
+        since = float(route[k, 0])
+        k -= 1
+    return min(since, t)
+
+
+def _separation_at_row(ctx: _Context, ids: list, seg, rows, a_moves) -> np.ndarray:
+    """Separation of the two squares of pieces ``rows`` when the mover (a where ``a_moves``, else b) set
+    out on the route segment the piece lies in: the "no closer" rule holds per route segment, however
+    the pieces are split."""
+    mover = np.where(a_moves, seg.i[rows], seg.j[rows])
+    other = np.where(a_moves, seg.j[rows], seg.i[rows])
+    t = np.empty(len(rows))
+    for e in np.unique(mover):
+        sel = mover == e
+        r = ctx.shaped[ids[e]]
+        k = np.clip(np.searchsorted(r[:, 0], seg.t0[rows][sel], side="right") - 1, 0, len(r) - 1)
+        t[sel] = np.minimum(r[k, 0], seg.t0[rows][sel])
+    poses = {}
+    for role, who in (("mover", mover), ("other", other)):
+        out = np.empty((len(rows), 3))
+        for e in np.unique(who):
+            sel = who == e
+            r = ctx.shaped[ids[e]]
+            out[sel] = np.column_stack([np.interp(t[sel], r[:, 0], r[:, c]) for c in (1, 2, 3)])
+        poses[role] = out
+    return square_separation(poses["mover"], poses["other"], ctx.width)
+
+
+def _within(mid: np.ndarray, spans) -> np.ndarray:
+    """Which of the times ``mid`` fall in one of ``spans`` [(t0, t1)] (closed)."""
+    inside = np.zeros(len(mid), dtype=bool)
+    for t0, t1 in spans:
+        inside |= (mid >= t0 - 1e-9) & (mid <= t1 + 1e-9)
+    return inside
+
+
+def _thresholds(ctx: _Context, ids: list, seg) -> np.ndarray:
+    """Least allowed separation per piece (m): -PENETRATION, the clearance, or none for a carried pair."""
+    docked, busy, carried = _spans(ctx)
+    where = {e: n for n, e in enumerate(ids)}
+    mid = (seg.t0 + seg.t1) / 2
+    thr = np.full(len(seg), -PENETRATION - ctx.tol)
+    moving = {}
+    for side, (p0, p1) in (("a", (seg.a0, seg.a1)), ("b", (seg.b0, seg.b1))):
+        moving[side] = (np.abs(p1 - p0) > 1e-12).any(axis=1)
+    index = {"a": seg.i, "b": seg.j}
+    if ctx.clearance > 0:
+        state = {}
+        for side in ("a", "b"):
+            who = index[side]
+            d = np.array([docked.get(ids[e], math.inf) for e in range(len(ids))])[who]
+            is_docked = mid >= d
+            is_busy = np.zeros(len(seg), dtype=bool)
+            for e in np.unique(who):
+                sel = who == e
+                is_busy[sel] = _within(mid[sel], busy.get(ids[e], ()))
+            state[side] = (is_docked, moving[side] & ~is_busy & ~is_docked)
+        need = np.flatnonzero((state["a"][1] & state["b"][0]) | (state["b"][1] & state["a"][0]))
+        already = _separation_at_row(ctx, ids, seg, need, state["a"][1][need])
+        thr[need] = np.maximum(np.minimum(ctx.clearance, already), -PENETRATION) - max(ctx.tol, MARGIN_SLACK)
+    for pair, spans in carried.items():
+        if not all(p in where for p in pair):
+            continue
+        ia, ib = (where[p] for p in pair)
+        sel = np.flatnonzero(((seg.i == ia) & (seg.j == ib)) | ((seg.i == ib) & (seg.j == ia)))
+        thr[sel[_within(mid[sel], spans)]] = -math.inf
+    return thr

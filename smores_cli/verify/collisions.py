@@ -21,7 +21,9 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["clip_route", "close_pairs", "closest_approach", "usable_route"]
+from smores_cli.core import Segments
+
+__all__ = ["clip_route", "close_pairs", "closest_approach", "near_segments", "usable_route"]
 
 _MAX_WINDOWS = 512  # most time windows of the collision broad phase
 _CHUNK = 200_000  # candidate (pair, window) items per exact-test batch
@@ -127,7 +129,7 @@ class _RouteTable:
         rows = np.concatenate(routes)
         self.n = len(routes)
         self.offset = np.concatenate([[0], np.cumsum(counts)])
-        self.t, self.x, self.y = rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
+        self.t, self.x, self.y, self.th = (rows[:, c].copy() for c in range(4))
         self.times = np.unique(np.concatenate([self.t, np.asarray(extra_times, dtype=float)]))
         self.m = np.int64(len(self.times) + 1)
         self.entity = np.repeat(np.arange(self.n, dtype=np.int64), counts)
@@ -140,6 +142,16 @@ class _RouteTable:
 
     def position(self, entity, rank) -> tuple:
         """x, y (m) of ``entity`` at ``times[rank]``, standing still outside its rows."""
+        k, k1, s = self._bracket(entity, rank)
+        return self.x[k] + s * (self.x[k1] - self.x[k]), self.y[k] + s * (self.y[k1] - self.y[k])
+
+    def pose(self, entity, rank) -> np.ndarray:
+        """Poses ``(x, y, theta)`` (m, m, rad; shape (n, 3)) of ``entity`` at ``times[rank]``."""
+        k, k1, s = self._bracket(entity, rank)
+        return np.column_stack([c[k] + s * (c[k1] - c[k]) for c in (self.x, self.y, self.th)])
+
+    def _bracket(self, entity, rank) -> tuple:
+        """Rows k, k + 1 around ``times[rank]`` and the fraction s in [0, 1] between them."""
         k = np.searchsorted(self.key, entity * self.m + rank, side="right") - 1
         first, last = self.offset[entity], self.offset[entity + 1] - 1
         k = np.clip(k, first, last)
@@ -148,7 +160,7 @@ class _RouteTable:
         span = self.t[k1] - t0
         s = np.divide(tau - t0, span, out=np.zeros_like(tau), where=span > 0)
         np.clip(s, 0.0, 1.0, out=s)
-        return self.x[k] + s * (self.x[k1] - self.x[k]), self.y[k] + s * (self.y[k1] - self.y[k])
+        return k, k1, s
 
 
 def _boxes(table: _RouteTable, edges: np.ndarray) -> tuple:
@@ -283,6 +295,34 @@ def _ragged(starts, lengths) -> np.ndarray:
     return np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(total, dtype=np.int64)
 
 
+def _samples(table: _RouteTable, ei, ej, ra, rb) -> tuple:
+    """Sample ranks of candidate pairs over their windows, sorted by candidate then time.
+
+    The samples of candidate c are its window edges ``times[ra[c]]``,
+    ``times[rb[c]]`` and the rows of both entities strictly between them:
+    between consecutive samples both entities move linearly.
+
+    Returns
+    -------
+    (cand, rank, start, end) : tuple of ndarray
+        Candidate and time rank of every sample; ``start``/``end`` index the
+        consecutive sample pairs of one candidate (the linear pieces).
+    """
+    m, count = table.m, len(ei)
+    own = np.arange(count, dtype=np.int64)
+    cand, rank = [own, own], [ra, rb]
+    for e in (ei, ej):
+        first = np.searchsorted(table.key, e * m + ra, side="right")
+        n = np.maximum(np.searchsorted(table.key, e * m + rb, side="left") - first, 0)
+        cand.append(np.repeat(own, n))
+        rank.append(table.rank[_ragged(first, n)])
+    cand, rank = np.concatenate(cand), np.concatenate(rank)
+    order = np.argsort(cand * m + rank, kind="stable")
+    cand, rank = cand[order], rank[order]
+    start = np.flatnonzero(cand[1:] == cand[:-1])
+    return cand, rank, start, start + 1
+
+
 def _closest(table: _RouteTable, ei, ej, ra, rb, limit: float) -> tuple:
     """Exact least distance of entity pairs over time windows, and when it first drops below ``limit``.
 
@@ -298,22 +338,11 @@ def _closest(table: _RouteTable, ei, ej, ra, rb, limit: float) -> tuple:
         Least distance (m), the earliest time it is reached (s), and the first
         time the distance is below ``limit`` (s; NaN if never).
     """
-    m, count = table.m, len(ei)
-    own = np.arange(count, dtype=np.int64)
-    cand, rank = [own, own], [ra, rb]
-    for e in (ei, ej):
-        first = np.searchsorted(table.key, e * m + ra, side="right")
-        n = np.maximum(np.searchsorted(table.key, e * m + rb, side="left") - first, 0)
-        cand.append(np.repeat(own, n))
-        rank.append(table.rank[_ragged(first, n)])
-    cand, rank = np.concatenate(cand), np.concatenate(rank)
-    order = np.argsort(cand * m + rank, kind="stable")
-    cand, rank = cand[order], rank[order]
+    count = len(ei)
+    cand, rank, start, end = _samples(table, ei, ej, ra, rb)
     xi, yi = table.position(ei[cand], rank)
     xj, yj = table.position(ej[cand], rank)
     dx, dy, tau = xi - xj, yi - yj, table.times[rank]
-    start = np.flatnonzero(cand[1:] == cand[:-1])
-    end = start + 1
     ux, uy = dx[end] - dx[start], dy[end] - dy[start]
     a = ux * ux + uy * uy
     b = dx[start] * ux + dy[start] * uy
@@ -337,3 +366,59 @@ def _closest(table: _RouteTable, ei, ej, ra, rb, limit: float) -> tuple:
         root = np.where(c < 0, 0.0, np.clip(root, 0.0, 1.0))
         onset[who] = t0[h] + root * span[h]
     return np.sqrt(best), when, onset
+
+
+# --------------------------------------------------------------------------- square bodies
+
+
+def near_segments(routes, reach: float, speed: float, width: float) -> Segments:
+    """Every linear piece of every pair of routes on which their centres come within ``reach``.
+
+    Two squares of side w whose centres are D apart are at least ``D - w sqrt(2)``
+    apart, so ``reach = w sqrt(2) + margin`` finds every piece on which their
+    separation may drop below ``margin``.  Broad phase as :func:`close_pairs`
+    (time windows, k-d trees on the bounding boxes); the centre-distance filter
+    per piece is exact (the least of a quadratic).
+
+    Parameters
+    ----------
+    routes : list of ndarray, shape (k, 4)
+        Usable routes (:func:`usable_route`).
+    reach : float
+        Centre distance, m.
+    speed : float
+        The fastest an entity moves, m/s (sizes the windows).
+    width : float
+        The module width w, m.
+    """
+    lo = min(r[0, 0] for r in routes)
+    hi = max(r[-1, 0] for r in routes)
+    edges = _window_edges(lo, hi, speed, width)
+    table = _RouteTable(routes, edges)
+    cx, cy, hx, hy = _boxes(table, edges)
+    ranks = table.rank_of(edges)
+    cap = max(width, speed * (edges[1] - edges[0]))
+    parts = []
+    items = [(np.full(len(p), k, dtype=np.int64), p[:, 0], p[:, 1])
+             for k in range(len(edges) - 1)
+             for p in (_window_pairs(cx[k], cy[k], hx[k], hy[k], reach, cap),) if len(p)]
+    for n in range(0, len(items), 64):
+        k_, ei, ej = (np.concatenate(c) for c in zip(*items[n:n + 64]))
+        cand, rank, start, end = _samples(table, ei, ej, ranks[k_], ranks[k_ + 1])
+        keep = rank[end] > rank[start]
+        start, end = start[keep], end[keep]
+        pa = table.pose(ei[cand], rank)
+        pb = table.pose(ej[cand], rank)
+        d0 = pa[start, :2] - pb[start, :2]
+        dd = pa[end, :2] - pb[end, :2] - d0
+        a = np.einsum("ij,ij->i", dd, dd)
+        s = np.clip(np.divide(-np.einsum("ij,ij->i", d0, dd), a, out=np.zeros_like(a), where=a > 0), 0.0, 1.0)
+        least = np.hypot(*(d0 + s[:, None] * dd).T)
+        near = least < reach
+        start, end, c = start[near], end[near], cand[start[near]]
+        parts.append((ei[c], ej[c], table.times[rank[start]], table.times[rank[end]],
+                      pa[start], pa[end], pb[start], pb[end]))
+    if not parts:
+        z, p = np.zeros(0), np.zeros((0, 3))
+        return Segments(z.astype(np.int64), z.astype(np.int64), z, z, p, p, p, p)
+    return Segments(*(np.concatenate(c) for c in zip(*parts)))
