@@ -7,8 +7,10 @@ Run by ``make bench``.  Random valid instances come from
   with both schedules; how many instances were routed (failures are counted,
   not hidden, and printed on stderr), the median makespan ratio pipelined /
   paper over instances both routed, the median makespan over
-  :func:`lower_bound` (a true lower bound) and over :func:`chain_sum` (the
-  chain-sum formula, not a bound for pipelined schedules), and the median
+  :func:`tight_bound` (a true lower bound: the larger of the dependency-chain
+  bound :func:`lower_bound` and the helper-workload bound
+  :func:`helper_bound`) and over :func:`chain_sum` (the chain-sum formula, not
+  a bound for pipelined schedules), and the median
   routing time (s, wall, :func:`smores_cli.planning.route_plan` incl. the
   safety check).
 * **Table 2** (``--scale``): the real CLI ``smores plan`` (routed, pipelined)
@@ -55,6 +57,29 @@ def lower_bound(p, kin: Kinematics) -> float:
     return max(done.values())
 
 
+def helper_bound(p, kin: Kinematics) -> float:
+    """A second makespan no schedule can beat, seconds: the helpers' unavoidable work shared among them.
+
+    Every LEFT/RIGHT dock (Sec. 5.3.3) takes its helper at least one cell of
+    approach to the module (``cell / approach_speed``), ``dock_time`` to pick it
+    up, one cell of push (``cell / approach_speed``), ``dock_time`` for the
+    module's EP-Faces and ``dock_time`` to release it; a helper does one such
+    dock at a time, so the helpers need at least the sum over all helped
+    actions divided by their number.
+    """
+    helped = sum(1 for g in p.groups for a in g.actions if a.helper is not None)
+    helpers = len(p.assignment.floor.helpers)
+    if not helped or not helpers:
+        return 0.0
+    return helped * (2 * kin.cell / kin.approach_speed + 3 * kin.dock_time) / helpers
+
+
+def tight_bound(p, kin: Kinematics) -> float:
+    """The tight lower bound the targets are stated against: the larger of :func:`lower_bound` (the
+    dependency chains) and :func:`helper_bound` (the helpers' workload), seconds."""
+    return max(lower_bound(p, kin), helper_bound(p, kin))
+
+
 def chain_sum(p, kin: Kinematics) -> float:
     """The chain-sum formula, seconds: the longest dependency chain of (straight-line travel + approach + dock).
 
@@ -76,7 +101,7 @@ def helpers_for(n: int) -> int:
 
 def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
     """Table 1: both schedules on ``seeds`` random instances per size, in process."""
-    print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/LB "
+    print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/tight LB "
           "| median makespan/chain sum | median plan s |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     pooled = []
@@ -96,7 +121,7 @@ def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
                     continue
                 if mode == "pipelined":
                     times.append(time.perf_counter() - t0)
-                    bounds.append(routed.choreography.makespan / lower_bound(routed, kin))
+                    bounds.append(routed.choreography.makespan / tight_bound(routed, kin))
                     chains.append(routed.choreography.makespan / chain_sum(routed, kin))
                 ok[mode] += 1
                 spans[mode] = routed.choreography.makespan

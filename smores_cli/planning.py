@@ -9,11 +9,15 @@ is never produced.
 
 from __future__ import annotations
 
+import numpy as np
+
 from smores_cli.core import (
+    Assignment,
     Floor,
     Kinematics,
     Plan,
     PlanningError,
+    Poses,
     Topology,
     Unfolding,
     assign,
@@ -22,7 +26,35 @@ from smores_cli.core import (
     validate,
 )
 
-__all__ = ["assign_checked", "plan", "route_plan", "sequence_plan"]
+__all__ = ["assemblable", "assign_checked", "plan", "route_plan", "sequence_plan"]
+
+
+def assemblable(unfolding: Unfolding, kinematics: Kinematics = Kinematics()) -> tuple:
+    """Whether a docking order with open approaches exists for the target, whatever the floor (Sec. 5.2).
+
+    Every module must be able to reach its staging point, turn there and
+    approach its parent's face straight along the normal with the modules
+    docked before it in place (:func:`smores_cli.motion.docking_order` on the
+    unfolded target, the square bodies and the clearance of the safety
+    contract); LEFT/RIGHT docks with a helper's lane too.  The floor only
+    decides who goes where and when, not whether an order exists.
+
+    Returns
+    -------
+    (ok, reason) : (bool, str or None)
+        ``reason`` names the blocking cycle (which module must dock before
+        which, across which face) when there is no order.
+    """
+    from smores_cli.motion import can_order
+
+    ids = tuple(unfolding.topology.modules)
+    w = unfolding.topology.module_width
+    cells = np.array([unfolding.cells[v] for v in ids], dtype=float)
+    poses = Poses(ids, np.column_stack([cells[:, :2] * w, cells[:, 2] * (np.pi / 2)]))
+    far = Poses(("helper",), np.array([[0.0, -1e3 * w, 0.0]]))
+    identity = Assignment(unfolding=unfolding, floor=Floor(poses, far), root_module=unfolding.root,
+                          mapping={v: v for v in ids}, cost=0.0, targets=poses)
+    return can_order(sequence_plan(identity), kinematics)
 
 
 def assign_checked(unfolding: Unfolding, floor: Floor):

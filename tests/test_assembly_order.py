@@ -106,7 +106,10 @@ def test_two_modules_facing_each_other_unconnected_cannot_be_assembled():
         Connection(3, b, 0, Face.LEFT), Connection(4, b, 3, Face.TOP), Connection(5, b, 4, Face.TOP),
         Connection(6, b, 5, Face.RIGHT), Connection(7, b, 6, Face.RIGHT),
     ))
-    with pytest.raises(PlanningError, match="no docking order exists: modules .+, .+ cannot be approached"):
+    # the error names the cycle: each module must dock before the next, which stands in its lane (or where
+    # it turns) or docks to it
+    with pytest.raises(PlanningError, match="no docking order exists: modules block each other's approaches in a "
+                                            r"cycle: module \d+ before \d+ \(which .+ face.+\), back to module"):
         _order(t, helpers=1)
 
 

@@ -39,3 +39,60 @@ def test_single_module_plan_has_no_groups():
     topology = random_topology(1, 0)
     p = plan(topology, random_floor(1, 0))
     assert p.groups == () and p.assignment.cost == 0.0
+
+
+# ----------------------------------------------------------------------------- assemblable (smores validate)
+
+
+def _facing():
+    """Two branches whose tips touch face to face, unconnected, each in the other's only approach lane."""
+    from smores_cli.core.model import Connection, Face, Topology
+
+    b = Face.BOTTOM
+    return Topology("facing", 0.08, tuple(range(8)), (
+        Connection(1, b, 0, Face.TOP), Connection(2, b, 1, Face.LEFT),
+        Connection(3, b, 0, Face.LEFT), Connection(4, b, 3, Face.TOP), Connection(5, b, 4, Face.TOP),
+        Connection(6, b, 5, Face.RIGHT), Connection(7, b, 6, Face.RIGHT),
+    ))
+
+
+def test_published_designs_and_random_trees_are_assemblable():
+    from smores_cli.core import validate
+    from smores_cli.io import load_topology
+    from smores_cli.planning import assemblable
+
+    for name in ("mobile-manipulator", "holonomic-vehicle", "rc-car"):
+        top, _ = load_topology(f"examples/{name}/topology.yaml")
+        assert assemblable(validate(top)) == (True, None)
+    for n, seed in ((20, 1), (80, 2)):
+        assert assemblable(validate(random_topology(n, seed)))[0]
+
+
+def test_a_blocking_cycle_is_named_with_its_faces():
+    from smores_cli.core import validate
+    from smores_cli.planning import assemblable
+
+    ok, reason = assemblable(validate(_facing()))
+    assert not ok
+    assert "block each other's approaches in a cycle" in reason
+    # every step names two modules and a face; the cycle closes on its first module
+    first = reason.split("cycle: module ")[1].split(" ")[0]
+    assert f"back to module {first}" in reason
+    assert any(f"{face} face" in reason for face in ("TOP", "BOTTOM", "LEFT", "RIGHT"))
+
+
+def test_validate_reports_assemblable_through_the_command_line(tmp_path):
+    import json
+
+    from smores_cli.io import topology_yaml
+    from tests.test_cli import EXAMPLES, run
+
+    r = run(["validate", str(EXAMPLES / "mobile-manipulator" / "topology.yaml")], tmp_path)
+    assert r.rc == 0 and json.loads(r.out)["assemblable"] is True and r.err == ""
+    (tmp_path / "facing.yaml").write_text(topology_yaml(_facing()))
+    r = run(["validate", "facing.yaml"], tmp_path)
+    doc = json.loads(r.out)
+    assert r.rc == 0 and doc["valid"] is True and doc["assemblable"] is False
+    assert "cycle" in doc["blocking"]
+    lines = r.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("smores: warning: facing.yaml: not assemblable: ")

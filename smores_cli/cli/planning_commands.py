@@ -16,7 +16,7 @@ from smores_cli.core import InputError
 from smores_cli.core import validate as validate_core
 from smores_cli.io import documents as docs
 from smores_cli.io import load_json, load_poses, load_topology, summary_text
-from smores_cli.planning import assign_checked, route_plan, sequence_plan
+from smores_cli.planning import assemblable, assign_checked, route_plan, sequence_plan
 from smores_cli.planning import plan as plan_core
 
 from .common import (
@@ -39,16 +39,22 @@ __all__ = ["assign", "check", "plan", "reconfigure", "root", "route", "sequence"
 @spanning_option
 @output_option
 def validate(topology, poses, spanning_tree, output):
-    """Check a topology (tree, faces, Definition 1) and optionally a poses file."""
+    """Check a topology (tree, faces, Definition 1) and optionally a poses file; report whether a docking
+    order with open approaches exists (``assemblable``, and the blocking cycle if not)."""
     if poses is None:
-        emit(docs.validation_document(_validated(topology, spanning_tree), None), output)
-        return
-    top, src = load_topology(topology)
-    floor, psrc = load_poses(poses)
-    planned = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc})
-    unfolding = planned.assignment.unfolding
-    warn_dropped(unfolding.topology)
-    emit(docs.validation_document(unfolding, floor), output)
+        unfolding, floor = _validated(topology, spanning_tree), None
+    else:
+        top, src = load_topology(topology)
+        floor, psrc = load_poses(poses)
+        planned = call_core(plan_core, top, floor, spanning_tree, sources={"topology": src, "poses": psrc})
+        unfolding = planned.assignment.unfolding
+        warn_dropped(unfolding.topology)
+    ok, reason = assemblable(unfolding)
+    doc = docs.validation_document(unfolding, floor) | {"assemblable": ok}
+    if not ok:
+        doc["blocking"] = reason
+        click.echo(f"smores: warning: {topology}: not assemblable: {reason}", err=True)
+    emit(doc, output)
 
 
 @click.command()

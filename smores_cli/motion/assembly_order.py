@@ -33,16 +33,16 @@ assembly plans.  IEEE Trans. Robotics and Automation 6(2).
 from __future__ import annotations
 
 import heapq
-from collections import Counter, defaultdict
+from collections import Counter, defaultdict, deque
 from dataclasses import dataclass
 
+import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
 from smores_cli.core import PlanningError, id_key
 
-from .footprints import Region, leg_separation, stand_nodes, wall_edges
-from .spacetime import flood
+from .footprints import Region, leg_separation, stand_nodes, turn_nodes, wall_edges
 from .staging import Lane, lane_points
 
 __all__ = ["DockingOrder", "docking_order"]
@@ -339,19 +339,26 @@ class _Peeling:
         self.count = defaultdict(int)
         self.wall_count = defaultdict(int)
         self.walled: set = set()  # edges some target in place keeps modules off
-        self.holds, self.walls = {}, {}
+        self.turn_count = defaultdict(int)  # node -> targets in place next to which nobody turns there
+        self.holds, self.walls, self.turns = {}, {}, {}
         for m in self.ids:
             square = Region.square(targets[m][0], targets[m][1], width)
             self.holds[m] = sorted(stand_nodes(grid, square, width, clearance))
             self.walls[m] = sorted(wall_edges(grid, square, width, clearance))
+            self.turns[m] = sorted(turn_nodes(grid, square, width, clearance))
             for n in self.holds[m]:
                 self.count[n] += 1
             for e in self.walls[m]:
                 self.wall_count[e] += 1
                 self.walled.add(e)
+            for n in self.turns[m]:
+                self.turn_count[n] += 1
         self.border = grid.border()
-        self.outside: set = set()
-        flood(grid, sorted(self.border), self.unheld, self.outside, self.walled)
+        # who can get where from outside: states (node, axis), a module drives along its axis and turns
+        # only where no target in place is within reach of its disc
+        self.reached: set = set()
+        self.outside: set = set()  # nodes reached along either axis
+        self.grow([(n, a) for n in sorted(self.border) for a in (0, 1)])
         self.approaches = {}  # (module, cells out) -> _Approach
         self.chosen = {}  # module -> cells out of the lane found
         self.heap = []
@@ -368,6 +375,27 @@ class _Peeling:
 
     def unheld(self, n) -> bool:
         return self.count[n] == 0
+
+    def grow(self, seeds) -> list:
+        """Reach more states (node, axis) from ``seeds``; return the nodes reached for the first time."""
+        grid, reached, walled = self.grid, self.reached, self.walled
+        queue = deque(st for st in dict.fromkeys(seeds) if st not in reached and self.unheld(st[0]))
+        reached.update(queue)
+        new = []
+        while queue:
+            n, a = queue.popleft()
+            if n not in self.outside:
+                self.outside.add(n)
+                new.append(n)
+            nxt = [(m, a) for m in grid.along[a][n]
+                   if m is not None and self.unheld(m) and (min(n, m), max(n, m)) not in walled]
+            if self.turn_count[n] == 0:
+                nxt.append((n, 1 - a))
+            for st in nxt:
+                if st not in reached:
+                    reached.add(st)
+                    queue.append(st)
+        return new
 
     def lane_for(self, m):
         """``(Lane, later, None)`` if m can dock last now, else ``(None, blockers, nodes to watch)``.
@@ -444,13 +472,39 @@ class _Peeling:
                 for m in sorted(self.deferred, key=id_key):
                     self.check(m)
                 if not self.heap:
-                    raise _no_order(self.pending, self.why)
+                    raise _no_order(self.pending, self.why, self.blocking_cycle())
             blocked, _, _, _, m = heapq.heappop(self.heap)
             if not self.alive[self.rank[m]] or (blocked and not any(self.alive[k] for k in
                                                                      self.approaches[(m, self.chosen[m])].turns)):
                 continue  # removed already, or pushed again since with its turns clear
             self.remove(m)
         return tuple(reversed(self.removed))
+
+    def blocking_cycle(self) -> list:
+        """A cycle of "must dock before" among the modules left, as ``[(a, b, why), ...]``, or ``[]``.
+
+        ``a`` must dock before ``b`` when ``b`` stands in ``a``'s lane or where
+        ``a`` turns at its staging point (``why = "lane"``; ``b`` may only dock
+        after ``a``), or when ``b`` is ``a``'s child (``why = "child"``).
+        """
+        graph = nx.DiGraph()
+        for m in self.pending:
+            for b in self.why.get(m, ()):
+                graph.add_edge(m, b, why="lane")
+        for m in self.act:
+            p = self.act[m].to
+            if self.alive[self.rank[m]] and p in self.rank and self.alive[self.rank[p]] and p != self.root:
+                graph.add_edge(p, m, why="child")
+        try:
+            cycle = nx.find_cycle(graph)
+        except nx.NetworkXNoCycle:
+            return []
+        out = []
+        for a, b in cycle:
+            kind = graph.edges[a, b]["why"]
+            act = self.act[b] if kind == "child" else self.act[a]
+            out.append((a, b, kind, act.to_face.value, act.to))
+        return out
 
     def remove(self, m) -> None:
         """Take m out (it docks last of those left) and re-check the modules whose lanes it may have freed."""
@@ -465,20 +519,25 @@ class _Peeling:
                 self.push(j)
         self.front.remove(m)
         self.ends_left -= m in self.root_ends
-        freed = []
+        seeds = []
         for n in self.holds[m]:
             self.count[n] -= 1
-            if self.count[n] == 0:
-                freed.append(n)
+            if self.count[n] == 0:  # entered along an axis from a reached neighbour, or from the border
+                seeds += [(n, a) for a in (0, 1) if n in self.border or any(
+                    (v, a) in self.reached and (min(n, v), max(n, v)) not in self.walled
+                    for v in grid.along[a][n] if v is not None)]
         for u, v in self.walls[m]:
             self.wall_count[(u, v)] -= 1
             if self.wall_count[(u, v)] == 0:
                 self.walled.discard((u, v))
-                freed += [v] if u in self.outside else [u] if v in self.outside else []
-        seeds = [n for n in freed if n in self.border or any(
-            v in self.outside and (min(n, v), max(n, v)) not in self.walled for v in grid.neighbours(n))]
+                a = 0 if v in grid.along[0][u] else 1
+                seeds += [(v, a)] if (u, a) in self.reached else [(u, a)] if (v, a) in self.reached else []
+        for n in self.turns[m]:
+            self.turn_count[n] -= 1
+            if self.turn_count[n] == 0:
+                seeds += [(n, 1 - a) for a in (0, 1) if (n, a) in self.reached]
         recheck = set()
-        for n in flood(grid, seeds, self.unheld, self.outside, self.walled):
+        for n in self.grow(seeds):
             recheck |= self.interest.pop(n, set())
         p = self.act[m].to
         if p != self.root and p in self.act:  # modules in place from the start (a reconfiguration) stay
@@ -492,8 +551,17 @@ class _Peeling:
                 self.check(k)
 
 
-def _no_order(pending: set, why: dict) -> PlanningError:
-    """The error naming (up to five) modules that cannot dock last, and what walls them in."""
+def _no_order(pending: set, why: dict, cycle: list) -> PlanningError:
+    """The error naming the modules that block each other in a cycle (or, without one, up to five modules
+    that cannot dock last, and what walls them in)."""
+    if cycle:
+        steps = [f"{a!r} before {b!r} (which docks to its {face} face)" if kind == "child" else
+                 f"{a!r} before {b!r} (which stands in its lane to the {face} face of {to!r} or where it turns)"
+                 for a, b, kind, face, to in cycle[:8]]
+        more = f", ... ({len(cycle)} modules)" if len(cycle) > 8 else ""
+        return PlanningError(f"no docking order exists: modules block each other's approaches in a cycle: module "
+                             f"{', '.join(steps)}{more}, back to module {cycle[0][0]!r}; each must dock before "
+                             "the next (Sec. 5.2)", field="groups")
     stuck = sorted(pending, key=id_key)[:5]
     walls = sorted({k for m in stuck for k in why.get(m, [])}, key=id_key)[:5]
     detail = (f"; their lanes are blocked by modules {', '.join(map(repr, walls))} that must dock first"

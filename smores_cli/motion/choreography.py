@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -61,19 +62,18 @@ from smores_cli.core import (
 )
 
 from .assembly_order import docking_order
-from .footprints import Region, hold_nodes, segment_box_distance, stand_nodes, turn_nodes, wall_edges
+from .footprints import Region, segment_box_distance, stand_nodes, turn_nodes, wall_edges
 from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
     Reservations,
     breadth_first,
     distance_field,
-    flood,
     search,
 )
 from .staging import helper_points
 
-__all__ = ["choreograph"]
+__all__ = ["can_order", "choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
@@ -124,14 +124,18 @@ class _Planner:
         self.order = docking_order(self.target, self.plan.groups, self.root, grid, w, kin.cell,
                                    keep_groups=self.mode == "paper", clearance=self.clearance)
         self.phases, self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}, {}
+        self.phase_walls = {}
         self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
         for m, lane in self.order.lanes.items():
             self.phases[m] = lane.phases(grid, w, kin.cell)
             regions[m] = lane.regions(grid, w, kin.cell)
-            self.phase_nodes[m] = [hold_nodes(grid, x, w, 0.0) for x in regions[m]]
+            self.phase_nodes[m] = [stand_nodes(grid, x, w, 0.0) for x in regions[m]]
+            self.phase_walls[m] = [sorted(wall_edges(grid, x, w, 0.0)) for x in regions[m]]
             self.phase_turns[m] = [turn_nodes(grid, x, w, 0.0) for x in regions[m]]
-            self.footprint[m] = set().union(*self.phase_nodes[m])
             self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
+            # where nobody may stand while it docks or once it is docked (nor stand idle where it could no
+            # longer turn to leave)
+            self.footprint[m] = set().union(*self.phase_nodes[m]) | self.structure[m] | self.structure_turns[m]
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
         tokens = _conflicts(regions, SIDE_CLEARANCE)
         base = grid.size
@@ -156,9 +160,9 @@ class _Planner:
             self.ent[e] = _Entity(nodes[e], axis_of(tb.pose[2]), self.k_join, tb)
             self.res.set_idle(e, nodes[e], self.k_join)
         final = [self.docked_nodes(t) for t in self.target.values()]
-        enclosed = _enclosed(grid, self.target, set().union(*(f[0] for f in final)), set().union(*(f[1] for f in final)))
+        free = _reachable(grid, *(set().union(*(f[i] for f in final)) for i in range(3)))
         for e in sorted(self.ent, key=id_key):
-            if self.ent[e].node in enclosed:
+            if (self.ent[e].node, self.ent[e].axis) not in free:  # shut in by the finished structure
                 self.evacuate(e, set())
 
     def docked_nodes(self, target) -> tuple:
@@ -272,7 +276,8 @@ class _Planner:
         s_lo, s_hi = t0 + leg, t0 + q + leg + half  # at S, turned to the target heading
         if helper is None:
             dock_hi = max(s_hi, t_ready) + d / va + kin.dock_time
-            spans = [(t0, s_hi), (s_lo, dock_hi)]
+            # the wait at S until the approach may start, then the lane only from then on
+            spans = [(t0, s_hi), (s_lo, max(s_hi, t_ready)), (max(s_lo, t_ready), dock_hi)]
             end_hi = dock_hi
         else:
             h = helper_points(lane.target, lane.normal, w, c, d)[0]
@@ -285,7 +290,8 @@ class _Planner:
             dock_hi = push_hi + d / va + kin.dock_time
             rel_lo, rel_hi = dock_lo + kin.dock_time, dock_hi + kin.dock_time
             end_hi = rel_hi + (c + d) / v + q + hleg + q / 2
-            spans = [(t0, s_hi), (s_lo, dock_hi), (t0, at_h_hi), (at_h_lo, rel_hi), (rel_lo, end_hi)]
+            spans = [(t0, s_hi), (s_lo, push_hi), (push_lo, dock_hi), (t0, at_h_hi), (at_h_lo, rel_hi),
+                     (rel_lo, end_hi)]
         steps = [(math.floor(a / tau + 1e-9), math.ceil(b / tau - 1e-9)) for a, b in spans]
         return steps, math.ceil(dock_hi / tau - 1e-9), math.ceil(end_hi / tau - 1e-9)
 
@@ -309,6 +315,9 @@ class _Planner:
             if bad is None:
                 bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps) for node in nodes
                             for kk in [res.turn_clash(node, k0, k1, owners)] if kk is not None), None)
+            if bad is None:
+                bad = next((kk - k0 + k for edges, (k0, k1) in zip(self.phase_walls[m], steps) for edge in edges
+                            for kk in [res.crossed(edge, k0, k1, owners)] if kk is not None), None)
             if bad is None:
                 if all(res.open(g, k - 1, k, owners) for g in arrive) \
                         and (helper is None or res.open(lane.helper_node, k_end, k_end + leave, owners)) \
@@ -364,7 +373,8 @@ class _Planner:
             best = attempt(6000, 3, None)
             if best is not None:
                 return best
-            since, built = ent.since, res.structure
+            # the structure in place when it leaves at the latest is there all the way: a sharper field
+            since, built = max(ent.since, k_w - est - di - dj), res.structure
             field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since),
                                                        res.walls_at(since))
         return attempt(30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
@@ -492,7 +502,9 @@ class _Planner:
         s, mb = lane.staging, self.ent[m].track
         mb.face_towards(s[0], s[1], kin.turn_rate)
         mb.drive_to(s[0], s[1], kin.speed)
+        arrived = mb.t
         mb.turn_to(nearest_heading(mb.pose[2], lane.target[2]), kin.turn_rate)
+        self.actual = [mb.t, arrived]  # when the leg ends (turned at S) and when the wait at S begins
         return mb
 
     def dock_alone(self, m, t_ready):
@@ -504,6 +516,8 @@ class _Planner:
         mb.drive_to(t[0], t[1], kin.approach_speed)
         docked = mb.t + kin.dock_time
         mb.wait_until(docked)
+        leg_end, arrived = self.actual
+        self.actual = [(None, leg_end), (arrived, approach), (approach, docked)]
         return approach, docked, docked, None, None
 
     def push_home(self, m, helper, t_ready):
@@ -517,7 +531,9 @@ class _Planner:
         hb.wait_until(mb.t)
         hb.face_towards(hx[0], hx[1], kin.turn_rate)
         hb.drive_to(hx[0], hx[1], kin.speed)
+        h_arrived = hb.t
         hb.turn_to(nearest_heading(hb.pose[2], math.atan2(-lane.normal[1], -lane.normal[0])), kin.turn_rate)
+        h_leg_end = hb.t
         hb.drive_to(px[0], px[1], kin.approach_speed)
         pickup = hb.t + kin.dock_time
         approach = max(pickup, t_ready)
@@ -534,6 +550,9 @@ class _Planner:
         hb.face_towards(gx, gy, kin.turn_rate)
         hb.drive_to(gx, gy, kin.speed)
         hb.turn_to(axis_heading(hb.pose[2]), kin.turn_rate)
+        leg_end, arrived = self.actual
+        self.actual = [(None, leg_end), (arrived, approach), (approach, docked), (None, h_leg_end),
+                       (h_arrived, release), (release, hb.t)]
         return approach, docked, hb.t, pickup, release
 
     def commit(self, m, helper, paths, k_w, t_ready):
@@ -551,24 +570,39 @@ class _Planner:
             approach, docked, end, pickup, release = self.dock_alone(m, t_ready)
         else:
             approach, docked, end, pickup, release = self.push_home(m, helper, t_ready)
-        steps, k_struct, k_end = self.timeline(m, helper, k_w, t_ready)
+        bounds, k_struct, k_end = self.timeline(m, helper, k_w, t_ready)
         if math.ceil(docked / tau - 1e-9) > k_struct or math.ceil(end / tau - 1e-9) > k_end:
             raise AssertionError("manoeuvre outlasts its window")  # pragma: no cover - bounds are worst cases
-        for nodes, turns, (k0, k1) in zip(self.phase_nodes[m], self.phase_turns[m], steps):
+        # hold what the manoeuvre actually takes (inside the worst-case spans the window was found for)
+        steps = [(kb0 if a is None else max(kb0, math.floor(a / tau + 1e-9)), min(kb1, math.ceil(b / tau - 1e-9)))
+                 for (a, b), (kb0, kb1) in zip(self.actual, bounds)]
+        for nodes, turns, walls, (k0, k1) in zip(self.phase_nodes[m], self.phase_turns[m], self.phase_walls[m],
+                                                 steps):
             for node in nodes:
                 res.hold(node, k0, k1, owners, offgrid=True)
             for node in turns:
                 res.forbid_turns(node, k0, k1, owners)
-        res.add_structure(self.structure[m], k_struct)
-        res.add_noturn(self.structure_turns[m], k_struct)
-        res.add_walls(self.structure_walls[m], k_struct)
+            for edge in walls:
+                res.wall_off(edge, k0, k1, owners)
+        # the docked square is structure from when it is actually docked if nobody else is near it from
+        # then on, else from the worst case the window was found for
+        k_dock = math.floor(docked / tau + 1e-9)  # the step in which it docks: structure from then on
+        if not (all(res.forever_free(n, k_dock, owners) for n in self.structure[m])
+                and all(res.never_turned(n, k_dock, owners) for n in self.structure_turns[m])
+                and all(res.never_crossed(e, k_dock, owners) for e in self.structure_walls[m])):
+            k_dock = k_struct
+        res.add_structure(self.structure[m], k_dock)
+        res.add_noturn(self.structure_turns[m], k_dock)
+        res.add_walls(self.structure_walls[m], k_dock)
         self.ent[m].node = None
         if helper is not None:
             ent = self.ent[helper]
             ent.node, ent.axis = lane.helper_node, axis_of(ent.track.pose[2])
-            ent.track.wait_until(k_end * tau)
-            ent.since = k_end
-            res.set_idle(helper, ent.node, k_end)
+            k_back = math.ceil(end / tau - 1e-9)  # parked at its node: idle from then on
+            ent.track.wait_until(k_back * tau)
+            ent.since = k_back
+            res.set_idle(helper, ent.node, k_back)
+            k_end = k_back
             if not res.forever_free(ent.node, k_end, (helper,), offgrid=True) and not self.evacuate(helper, set()):
                 raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
                                     field="helpers")
@@ -670,15 +704,34 @@ def _conflicts(regions: dict, gap: float) -> list:
     return sorted(found, key=lambda uv: (id_key(uv[0][0]), uv[0][1], id_key(uv[1][0]), uv[1][1]))
 
 
-def _enclosed(grid, targets: dict, held: set, walls: set) -> set:
-    """Nodes shut in by the finished structure (not reachable from the grid's border around it); ``held``
-    and ``walls``: the nodes and edges the finished structure keeps modules off."""
-    outside = set()
-    flood(grid, sorted(grid.border()), lambda n: n not in held, outside, walls)
-    pts = np.array([t[:2] for t in targets.values()])
-    (i0, j0), (i1, j1) = np.floor(pts.min(axis=0) / grid.cell), np.ceil(pts.max(axis=0) / grid.cell)
-    inside = (grid.node(i, j) for i in range(int(i0), int(i1) + 1) for j in range(int(j0), int(j1) + 1))
-    return {n for n in inside if n is not None and n not in outside and n not in held}
+def _reachable(grid, held: set, walls: set, turns: set) -> set:
+    """States ``(node, axis)`` from which a module can drive out to the grid's border past the finished
+    structure: along its axis, off the ``held`` nodes and ``walls``, turning only off the ``turns`` nodes."""
+    reached = {(n, a) for n in grid.border() if n not in held for a in (0, 1)}
+    queue = deque(sorted(reached))
+    while queue:
+        n, a = queue.popleft()
+        nxt = [(m, a) for m in grid.along[a][n] if m is not None and m not in held and (min(n, m), max(n, m))
+               not in walls]
+        if n not in turns:
+            nxt.append((n, 1 - a))
+        for st in nxt:
+            if st not in reached:
+                reached.add(st)
+                queue.append(st)
+    return reached
+
+
+def can_order(plan: Plan, kinematics: Kinematics = Kinematics()) -> tuple:
+    """``(True, None)`` if the sequenced plan's actions have a docking order with open approaches on the
+    routing grid (:func:`~smores_cli.motion.assembly_order.docking_order`), else ``(False, reason)``."""
+    planner = _Planner(plan, kinematics, "pipelined")
+    try:
+        docking_order(planner.target, plan.groups, planner.root, planner.grid, planner.width, kinematics.cell,
+                      clearance=kinematics.clearance)
+    except PlanningError as err:
+        return False, err.message
+    return True, None
 
 
 def choreograph(plan: Plan, kinematics: Kinematics = Kinematics(), mode: str = "pipelined",

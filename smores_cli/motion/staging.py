@@ -80,7 +80,9 @@ class Lane:
 
 
     def regions(self, grid, width: float, cell: float) -> list:
-        """What each phase of :meth:`phases` sweeps, as a :class:`~smores_cli.motion.footprints.Region`.
+        """What each phase of the manoeuvre sweeps, as a :class:`~smores_cli.motion.footprints.Region`:
+        the leg G -> S, the wait at S (turned to the target heading), the approach S -> T; with a helper
+        also its leg, its approach and push, and its way back.
 
         Legs between a grid node and a staging point are turned into at one end,
         driven along their direction and turned out of at the other
@@ -89,7 +91,8 @@ class Lane:
         with the heading held: axis-aligned rectangles.
         """
         t = self.target[:2]
-        out = [Region.leg(grid.xy(self.node), self.staging, width), Region.lane(self.staging, t, width)]
+        out = [Region.leg(grid.xy(self.node), self.staging, width),
+               Region.square(self.staging[0], self.staging[1], width), Region.lane(self.staging, t, width)]
         if self.helper_node is not None:
             h, _, home = helper_points(t, self.normal, width, cell, self.stage)
             gh = grid.xy(self.helper_node)
