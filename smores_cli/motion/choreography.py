@@ -62,7 +62,7 @@ from smores_cli.core import (
 )
 
 from .assembly_order import docking_order
-from .footprints import Region, segment_box_distance, stand_nodes, turn_nodes, wall_edges
+from .footprints import Region, hold_nodes, segment_box_distance, stand_nodes, turn_nodes, wall_edges
 from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
@@ -124,13 +124,11 @@ class _Planner:
         self.order = docking_order(self.target, self.plan.groups, self.root, grid, w, kin.cell,
                                    keep_groups=self.mode == "paper", clearance=self.clearance)
         self.phases, self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}, {}
-        self.phase_walls = {}
         self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
         for m, lane in self.order.lanes.items():
             self.phases[m] = lane.phases(grid, w, kin.cell)
             regions[m] = lane.regions(grid, w, kin.cell)
-            self.phase_nodes[m] = [stand_nodes(grid, x, w, 0.0) for x in regions[m]]
-            self.phase_walls[m] = [sorted(wall_edges(grid, x, w, 0.0)) for x in regions[m]]
+            self.phase_nodes[m] = [hold_nodes(grid, x, w, 0.0) for x in regions[m]]
             self.phase_turns[m] = [turn_nodes(grid, x, w, 0.0) for x in regions[m]]
             self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
             # where nobody may stand while it docks or once it is docked (nor stand idle where it could no
@@ -315,9 +313,7 @@ class _Planner:
             if bad is None:
                 bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps) for node in nodes
                             for kk in [res.turn_clash(node, k0, k1, owners)] if kk is not None), None)
-            if bad is None:
-                bad = next((kk - k0 + k for edges, (k0, k1) in zip(self.phase_walls[m], steps) for edge in edges
-                            for kk in [res.crossed(edge, k0, k1, owners)] if kk is not None), None)
+
             if bad is None:
                 if all(res.open(g, k - 1, k, owners) for g in arrive) \
                         and (helper is None or res.open(lane.helper_node, k_end, k_end + leave, owners)) \
@@ -389,10 +385,11 @@ class _Planner:
             prev = self.plan.groups[self.group_of[m] - 1].actions
             k_barrier = math.ceil(max(self.docked[x.module] for x in prev) / self.tau - 1e-9)
         helper = None
+
+        def eta(h):
+            di, dj = grid.manhattan(self.ent[h].node, lane.helper_node)
+            return (max(self.ent[h].since, k_barrier) + di + dj, id_key(h))
         if act.helper is not None:
-            def eta(h):
-                di, dj = grid.manhattan(self.ent[h].node, lane.helper_node)
-                return (max(self.ent[h].since, k_barrier) + di + dj, id_key(h))
             helper = min(self.helpers, key=eta)
         owners = (m,) if helper is None else (m, helper)
         for node in sorted(n for n in self.footprint[m] if n < grid.size):
@@ -404,10 +401,10 @@ class _Planner:
         k_min = max([self.ent[e].since for e in movers] + [k_barrier])
         pre = self.timeline(m, helper, 0, 0.0)[1]
         k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
-        pushed, flip, tried_flip, swapped = 0, False, False, False
+        pushed, flip, tried_flip, swapped, dropped = 0, False, False, False, set()
         # a helper standing where the module docks must get out of the way first
         stuck_helper = helper is not None and self.ent[helper].node in self.footprint[m]
-        for attempt in range(12):
+        for attempt in range(40):
             k_w = self.window(m, helper, k_from, t_ready)
             paths, held, problem = {}, [], None
             legs = list(zip(movers, (lane.node, lane.helper_node)))
@@ -454,6 +451,16 @@ class _Planner:
             if pushed < 3 and self.push_along(e, goal, owners):
                 pushed += 1
                 continue
+            if e == helper and len(dropped) < 3:  # this helper cannot get there (shut in): the next one goes
+                dropped.add(helper)
+                rest = [h for h in self.helpers if h not in dropped]
+                if rest:
+                    helper = min(rest, key=eta)
+                    owners, movers = (m, helper), [m, helper]
+                    stuck_helper = self.ent[helper].node in self.footprint[m]
+                    tried_flip, swapped = False, False
+                    k_from = max(k_from, self.ent[helper].since, k_barrier)
+                    continue
             k_from = k_w + 1 + 4 * attempt
         else:
             raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
@@ -576,14 +583,11 @@ class _Planner:
         # hold what the manoeuvre actually takes (inside the worst-case spans the window was found for)
         steps = [(kb0 if a is None else max(kb0, math.floor(a / tau + 1e-9)), min(kb1, math.ceil(b / tau - 1e-9)))
                  for (a, b), (kb0, kb1) in zip(self.actual, bounds)]
-        for nodes, turns, walls, (k0, k1) in zip(self.phase_nodes[m], self.phase_turns[m], self.phase_walls[m],
-                                                 steps):
+        for nodes, turns, (k0, k1) in zip(self.phase_nodes[m], self.phase_turns[m], steps):
             for node in nodes:
                 res.hold(node, k0, k1, owners, offgrid=True)
             for node in turns:
                 res.forbid_turns(node, k0, k1, owners)
-            for edge in walls:
-                res.wall_off(edge, k0, k1, owners)
         # the docked square is structure from when it is actually docked if nobody else is near it from
         # then on, else from the worst case the window was found for
         k_dock = math.floor(docked / tau + 1e-9)  # the step in which it docks: structure from then on

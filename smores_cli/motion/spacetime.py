@@ -237,7 +237,6 @@ class Reservations:
         self.offturn: dict = {}    # k * size + node -> owners of manoeuvres near which nobody else may turn
         self.noturn: dict = {}     # node -> first step from which nobody may turn there (next to structure)
         self.walls: dict = {}      # (u, v), u < v -> first step from which nobody drives between u and v
-        self.offwall: dict = {}    # (k, u, v) -> owners of manoeuvres along whose way nobody else drives
         self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
@@ -339,37 +338,6 @@ class Reservations:
         for e in edges:
             if self.walls.get(e, math.inf) > since:
                 self.walls[e] = since
-
-    def crossing_free_for(self, owner):
-        """``crossing(edge, k)``: whether ``owner`` may drive along ``edge`` (u < v) during step ``k`` (no
-        manoeuvre of others walls it off then)."""
-        offwall = self.offwall
-        if not offwall:
-            return lambda edge, k: True
-        get = offwall.get
-
-        def crossing(edge, k: int) -> bool:
-            v = get((k, edge[0], edge[1]))
-            return v is None or owner in v
-        return crossing
-
-    def wall_off(self, edge, k0: int, k1: int, owners: tuple):
-        """Nobody but ``owners`` drives along ``edge`` during steps ``[k0, k1)`` (a manoeuvre passes there)."""
-        for k in range(k0, k1):
-            key = (k, edge[0], edge[1])
-            v = self.offwall.get(key)
-            self.offwall[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
-
-    def crossed(self, edge, k0: int, k1: int, owners) -> int | None:
-        """First step in ``[k0, k1)`` at which somebody but ``owners`` drives along ``edge`` (holds both its
-        nodes in one step), else ``None``."""
-        u, v = edge
-        size = self.size
-        for k in range(k0, k1):
-            a, b = self.busy.get(k * size + u), self.busy.get(k * size + v)
-            if a is not None and b is not None and any(o in b and o not in owners for o in a):
-                return k
-        return None
 
     def walls_at(self, k: int) -> set:
         """The edges walled off at step ``k``."""
@@ -517,7 +485,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     nj = grid.nj
     free = res.free_for(owner)
     turn_free = res.turn_free_for(owner)
-    walls, crossing = res.walls.get, res.crossing_free_for(owner)
+    walls = res.walls.get
     if isinstance(goal, int):
         gi, gj = divmod(goal, nj)
 
@@ -573,9 +541,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         succ = [(base + n, n, a, k1)]
         for m in along[a][n]:
             if m is not None and free(m, k) and (field is None or field[m] >= 0):
-                edge = (n, m) if n < m else (m, n)
-                w = walls(edge)
-                if (w is not None and w <= k) or not crossing(edge, k):
+                w = walls((n, m) if n < m else (m, n))
+                if w is not None and w <= k:
                     continue
                 succ.append((base + m, m, a, k1))
         turnable = True
