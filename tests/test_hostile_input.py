@@ -195,7 +195,8 @@ CSV_HEADER = ("run_id,instance,n,helpers,poses,seed,mode,run,pose_noise,heading_
 
 def _csv_files(folder: Path) -> None:
     row = "a/s0-paper,a,2,0,file,0,paper,plan,0.0,0.0,true,1,1,12.5,1e400,,,0.01,0.02,,,\n"
-    _write(folder, {"sub/r.csv": CSV_HEADER + row, "sub/mine.csv": CSV_HEADER})
+    _write(folder, {"sub/r.csv": CSV_HEADER + row, "sub/mine.csv": CSV_HEADER,
+                    "sub/ok.csv": CSV_HEADER + row.replace("1e400", "12.5")})
 
 
 def _plan_text(plan) -> str:
@@ -344,3 +345,26 @@ def test_timeline_of_a_run_cut_short_by_max_time(jobs, tmp_path):
     r = run(["plot", "run.mcap", "--kind", "timeline", "-o", "timeline.png"], tmp_path)
     assert r.rc == 0 and r.err == "", r.err
     assert (tmp_path / "timeline.png").read_bytes().startswith(b"\x89PNG")
+
+
+@pytest.mark.parametrize("command", ["validate", "plot"])
+def test_an_output_that_is_a_pipe_or_device_is_written_not_replaced(tmp_path, command):
+    """``-o /dev/null`` must not replace the device by a file (an atomic write's rename would): a named pipe
+    stands in for it here."""
+    _write(tmp_path, {"t.yaml": PAIR})
+    _csv_files(tmp_path)
+    fifo = tmp_path / "out-pipe"  # no suffix: a plot of it is a PNG
+    os.mkfifo(fifo)
+    got = {}
+    reader = ThreadPoolExecutor(max_workers=1).submit(lambda: got.setdefault("data", fifo.read_bytes()))
+    args = ["validate", "t.yaml"] if command == "validate" else ["plot", "sub/ok.csv", "--kind", "makespan"]
+    try:
+        r = run([*args, "-o", fifo], tmp_path)
+    finally:
+        if not reader.done():  # smores never opened it: let the reader see the end of the pipe
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        reader.result(timeout=HANG_GUARD)
+    assert r.rc == 0, r.err
+    assert fifo.is_fifo(), "the pipe was replaced by a file"
+    assert got["data"].startswith(b"{" if command == "validate" else b"\x89PNG")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out-pipe", "sub", "t.yaml"], "no temporary file left"

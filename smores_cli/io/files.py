@@ -50,12 +50,7 @@ def read_text(path: str, limit: int = MAX_TEXT_BYTES, pipes: bool = True) -> tup
                 text = sys.stdin.read(limit + 1)
                 return _within(text, len(text.encode("utf-8")), limit, name), name
             return _decoded(_within(stream.read(limit + 1), None, limit, name), name), name
-        mode = os.stat(path).st_mode
-        if stat.S_ISDIR(mode):
-            raise IsADirectoryError(path)
-        if not (stat.S_ISREG(mode) or (pipes and stat.S_ISFIFO(mode))):
-            raise InputError("not a regular file (a device, socket or pipe)", file=name,
-                             expected="a regular file" + (", a pipe or - for standard input" if pipes else ""))
+        _refuse_special(path, pipes, "a regular file" + (", a pipe or - for standard input" if pipes else ""))
         with open(path, "rb") as fh:
             return _decoded(_within(fh.read(limit + 1), None, limit, name), name), name
     except FileNotFoundError:
@@ -75,17 +70,23 @@ def check_key_file(path: str, limit: int = 4096) -> None:
         Naming the file (a missing or unreadable one is left to the reader of the key).
     """
     try:
-        info = os.stat(path)
+        info = _refuse_special(path, True, "a file holding the shared key")
     except (OSError, ValueError):
         return
-    if stat.S_ISDIR(info.st_mode):
-        raise InputError("is a directory, not a file", file=path, expected="a file holding the shared key")
-    if not (stat.S_ISREG(info.st_mode) or stat.S_ISFIFO(info.st_mode)):
-        raise InputError("not a regular file (a device or socket)", file=path,
-                         expected="a file holding the shared key")
     if stat.S_ISREG(info.st_mode) and info.st_size > limit:
         raise InputError(f"the key file is larger than {size_text(limit)}", file=path,
                          expected="a file holding the shared key")
+
+
+def _refuse_special(path: str, pipes: bool, expected: str) -> os.stat_result:
+    """``os.stat(path)`` of a regular file (or a named pipe, with ``pipes``); a folder or device is an error."""
+    info = os.stat(path)
+    if stat.S_ISDIR(info.st_mode):
+        raise IsADirectoryError(path)
+    if not (stat.S_ISREG(info.st_mode) or (pipes and stat.S_ISFIFO(info.st_mode))):
+        kinds = "a device or socket" if pipes else "a device, socket or pipe"
+        raise InputError(f"not a regular file ({kinds})", file=path, expected=expected)
+    return info
 
 
 def _within(data, size: int | None, limit: int, name: str):

@@ -39,6 +39,7 @@ from matplotlib.patches import Patch, Polygon
 
 from smores_cli.core import InputError, id_key
 
+from .output import special_file
 from .runlog import Run
 
 __all__ = ["FAIL_COLOR", "FONT_SIZE", "KINDS", "LABEL_LIMIT", "RESULT_KINDS", "counted", "plot_run", "save_png"]
@@ -346,12 +347,17 @@ _DRAW = {"paths": _paths, "alignment": _alignment, "timeline": _timeline}
 
 
 def save_png(fig: Figure, out_path) -> None:
-    """Write ``fig`` to ``out_path`` atomically; the format comes from the suffix (default PNG)."""
+    """Write ``fig`` to ``out_path`` atomically (a device as it is); the format comes from the suffix (default
+    PNG)."""
     path = Path(out_path)
     canvas = FigureCanvasAgg(fig)
     fmt = path.suffix[1:].lower() or "png"
     if fmt not in canvas.get_supported_filetypes():
         raise InputError(f"cannot write .{fmt} images", file=str(path), expected="a .png, .pdf or .svg file name")
+    if special_file(path):  # /dev/null, /dev/stdout: written as they are
+        with open(path, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=_DPI)
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

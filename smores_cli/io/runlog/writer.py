@@ -19,6 +19,7 @@ from smores_cli import __version__
 from smores_cli.core import id_key
 
 from ..files import DEFAULT_MODULE_WIDTH
+from ..output import special_file
 from .records import (
     _DOCKED_COLOR,
     _ENCODER,
@@ -101,19 +102,25 @@ class RunLog:
         self._topics: dict[tuple, tuple[str, str]] = {}
         self._last_ns = 0
         self._closed = False
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        self._tmp = Path(tmp)
-        self._file = os.fdopen(fd, "wb", buffering=1 << 20)
+        if special_file(self.path):  # /dev/null: written as it is, not replaced by a file
+            self._tmp = None
+            self._file = open(self.path, "wb", buffering=1 << 20)  # noqa: SIM115 - closed by close()
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+            self._tmp = Path(tmp)
+            self._file = os.fdopen(fd, "wb", buffering=1 << 20)
         try:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; give the log a plain open()'s permissions
+            if self._tmp is not None:
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(self._file.fileno(), 0o666 & ~umask)  # mkstemp makes 0600: a plain open()'s permissions
             self._writer = Writer(self._file)
             self._writer.start(profile="", library=f"smores {__version__}")
         except BaseException:
             self._file.close()
-            self._tmp.unlink(missing_ok=True)
+            if self._tmp is not None:
+                self._tmp.unlink(missing_ok=True)
             raise
 
     # -- bookkeeping
@@ -373,12 +380,15 @@ class RunLog:
             self._writer.add_metadata(RUN_METADATA, self._run_record())
             self._writer.finish()
             self._file.flush()
-            os.fsync(self._file.fileno())
+            if self._tmp is not None:
+                os.fsync(self._file.fileno())
             self._file.close()
-            os.replace(self._tmp, self.path)
+            if self._tmp is not None:
+                os.replace(self._tmp, self.path)
         except BaseException:
             self._file.close()
-            self._tmp.unlink(missing_ok=True)
+            if self._tmp is not None:
+                self._tmp.unlink(missing_ok=True)
             raise
 
     @property
