@@ -15,7 +15,8 @@ Run by ``make bench``.  Random valid instances come from
   safety check).
 * **Table 2** (``--scale``): the real CLI ``smores plan`` (routed, pipelined)
   on one instance per size as a child process: wall seconds (start-up, YAML,
-  planning, routing, check, JSON) and peak RSS from ``os.wait4``.
+  planning, routing, check, JSON), peak RSS from ``os.wait4``, the makespan
+  and its ratio to :func:`tight_bound`.
 """
 
 from __future__ import annotations
@@ -148,8 +149,10 @@ def scaling(sizes, seed: int, helpers) -> None:
     )
 
     smores = smores_executable()
-    print("| modules | helpers | smores plan wall s | peak RSS MiB | makespan s | plan JSON MB |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    from smores_cli.io import documents
+
+    print("| modules | helpers | smores plan wall s | peak RSS MiB | makespan s | makespan/tight LB | plan JSON MB |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for n in sizes:
@@ -160,14 +163,16 @@ def scaling(sizes, seed: int, helpers) -> None:
             out = work / "plan.json"
             wall, rss = run_cli([smores, "plan", str(work / "t.yaml"), str(work / "p.yaml"), "-o", str(out)],
                                 work / "stderr.txt")
-            makespan = json.loads(out.read_text())["makespan"]
-            print(f"| {n} | {h} | {wall:.1f} | {rss:.0f} | {makespan:.0f} | {out.stat().st_size / 1e6:.1f} |",
-                  flush=True)
+            doc = json.loads(out.read_text())
+            makespan = doc["makespan"]
+            ratio = makespan / tight_bound(documents.read_plan(doc), Kinematics())
+            print(f"| {n} | {h} | {wall:.1f} | {rss:.0f} | {makespan:.0f} | {ratio:.2f} | "
+                  f"{out.stat().st_size / 1e6:.1f} |", flush=True)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="10,20,40,60", help="table 1 sizes")
+    parser.add_argument("--sizes", default="10,20,40,60,100", help="table 1 sizes")
     parser.add_argument("--seeds", type=int, default=5, help="table 1 instances per size")
     parser.add_argument("--scale", default="100,300,1000", help="table 2 sizes ('' to skip)")
     parser.add_argument("--seed", type=int, default=0, help="table 2 instance seed")

@@ -1,17 +1,18 @@
-"""Centre distances between piecewise-linear routes, exactly: the collision test of the plan checker.
+"""The broad phase of the plan checker: which linear pieces of which pairs of routes come near.
 
 A route is rows ``[t, x, y, theta]`` (s, m, m, rad), piecewise linear between
-its rows and standing still before its first and after its last row.  For two
-such routes the relative position is linear in t between the merged
-breakpoints of both, so the least squared distance on each such interval is
-the minimum of a quadratic, found in closed form: the test is exact, with no
-time sampling.  To scale to thousands of entities the time axis is cut into
-windows; in each window every entity's axis-aligned bounding box is computed,
-candidate pairs come from k-d trees on the box centres
-(``scipy.spatial.cKDTree``, with radii from the box half diagonals: still,
-moving and fast-moving entities are kept apart so a few long boxes do not
-inflate every query), and only candidates whose boxes come within ``reach``
-of each other get the exact test on that window.
+its rows and standing still before its first and after its last row.  Between
+the merged breakpoints of two routes both poses are linear in time: these
+*pieces* are what the swept square test of
+:func:`smores_cli.core.separation.lowest_separations` decides.  To scale to
+thousands of entities the time axis is cut into windows; in each window every
+entity's axis-aligned bounding box is computed, candidate pairs come from k-d
+trees on the box centres (``scipy.spatial.cKDTree``, with radii from the box
+half diagonals: still, moving and fast-moving entities are kept apart so a few
+long boxes do not inflate every query), and only candidates whose boxes come
+within ``reach`` of each other get their pieces, each kept if its centres come
+within ``reach`` (the least of a quadratic, exact).  :func:`closest_approach`
+gives the exact least centre distance of two routes.
 """
 
 from __future__ import annotations
@@ -23,39 +24,9 @@ from scipy.spatial import cKDTree
 
 from smores_cli.core import Segments
 
-__all__ = ["clip_route", "close_pairs", "closest_approach", "near_segments", "usable_route"]
+__all__ = ["closest_approach", "near_segments", "usable_route"]
 
 _MAX_WINDOWS = 512  # most time windows of the collision broad phase
-_CHUNK = 200_000  # candidate (pair, window) items per exact-test batch
-
-
-def close_pairs(routes, limit: float, reach: float, speed: float, width: float) -> dict:
-    """The pairs of routes whose centres come closer than ``limit`` at some instant.
-
-    Parameters
-    ----------
-    routes : list of ndarray, shape (k, 4)
-        Usable routes (:func:`usable_route`), rows ``[t, x, y, theta]``.
-    limit : float
-        Least allowed centre distance, m.
-    reach : float
-        Pairs whose bounding boxes in a window come within this distance (m) get the exact test.
-    speed : float
-        The fastest an entity moves, m/s: sizes the time windows (about ``width`` of travel each).
-    width : float
-        The module width w, m.
-
-    Returns
-    -------
-    dict
-        ``{(i, j): (onset, distance, time)}`` with ``i < j`` indices into ``routes``: the first time (s)
-        the pair is closer than ``limit``, the least distance (m) and when it is reached (s).
-    """
-    lo = min(r[0, 0] for r in routes)
-    hi = max(r[-1, 0] for r in routes)
-    edges = _window_edges(lo, hi, speed, width)
-    table = _RouteTable(routes, edges)
-    return _collisions(table, edges, limit, reach, max(width, speed * (edges[1] - edges[0])))
 
 
 def closest_approach(route_a, route_b) -> tuple:
@@ -93,17 +64,6 @@ def usable_route(arr: np.ndarray) -> bool:
     """A finite (k >= 1, 4) route with strictly increasing times."""
     return (arr.ndim == 2 and arr.shape[0] >= 1 and arr.shape[1] == 4 and bool(np.isfinite(arr).all())
             and bool((np.diff(arr[:, 0]) > 0).all()))
-
-
-def clip_route(route: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """The part of a route between t0 and t1 (standing still outside its rows), as rows."""
-    inner = route[(route[:, 0] > t0) & (route[:, 0] < t1)]
-    ends = [_sample(route, t) for t in (t0, t1)]
-    return np.vstack([ends[0], inner, ends[1]]) if t1 > t0 else ends[0][None]
-
-
-def _sample(route: np.ndarray, t: float) -> np.ndarray:
-    return np.array([t, *(np.interp(t, route[:, 0], route[:, c]) for c in (1, 2, 3))])
 
 
 def _window_edges(lo: float, hi: float, speed: float, width: float) -> np.ndarray:
@@ -242,53 +202,6 @@ def _fast_pairs(cx, cy, hx, hy, rho, fast, reach: float, cap: float) -> list:
     return parts
 
 
-def _collisions(table: _RouteTable, edges, limit: float, reach: float, cap: float) -> dict:
-    """Broad phase per window, exact test per candidate.
-
-    A pair of entities both standing still for a whole window is at a
-    constant distance there, tested directly; the others are batched for
-    :func:`_closest`.
-
-    Returns
-    -------
-    dict
-        ``(i, j) -> (onset, least distance, its time)`` for every pair of
-        table entities whose distance drops below ``limit`` (s, m, s), in
-        order of onset.
-    """
-    cx, cy, hx, hy = _boxes(table, edges)
-    ranks = table.rank_of(edges)
-    found = {}
-    batch, size = [], 0
-    last = len(edges) - 2
-    for k in range(last + 1):
-        pairs = _window_pairs(cx[k], cy[k], hx[k], hy[k], reach, cap)
-        still = (hx[k] == 0) & (hy[k] == 0)
-        both = still[pairs[:, 0]] & still[pairs[:, 1]]
-        i, j = pairs[both, 0], pairs[both, 1]
-        gap = np.hypot(cx[k][i] - cx[k][j], cy[k][i] - cy[k][j])
-        close = gap < limit
-        _record(found, i[close], j[close], np.full(close.sum(), edges[k]), gap[close], np.full(close.sum(), edges[k]))
-        moving = pairs[~both]
-        if len(moving):
-            batch.append((np.full(len(moving), k, dtype=np.int64), moving[:, 0], moving[:, 1]))
-            size += len(moving)
-        if batch and (size >= _CHUNK or k == last):
-            k_, i, j = (np.concatenate(c) for c in zip(*batch))
-            dist, when, onset = _closest(table, i, j, ranks[k_], ranks[k_ + 1], limit)
-            hit = ~np.isnan(onset)
-            _record(found, i[hit], j[hit], onset[hit], dist[hit], when[hit])
-            batch, size = [], 0
-    return dict(sorted(found.items(), key=lambda kv: kv[1][0]))
-
-
-def _record(found: dict, i, j, onset, dist, when) -> None:
-    """Merge hits into ``found``: the earliest onset and the least distance (with its time) per pair."""
-    for pair, hit in zip(zip(i.tolist(), j.tolist()), zip(onset.tolist(), dist.tolist(), when.tolist())):
-        old = found.get(pair)
-        found[pair] = hit if old is None else (min(old[0], hit[0]), *min(old[1:], hit[1:]))
-
-
 def _ragged(starts, lengths) -> np.ndarray:
     """Concatenated ``arange(s, s + n)`` for every (s, n)."""
     total = int(lengths.sum())
@@ -376,7 +289,7 @@ def near_segments(routes, reach: float, speed: float, width: float) -> Segments:
 
     Two squares of side w whose centres are D apart are at least ``D - w sqrt(2)``
     apart, so ``reach = w sqrt(2) + margin`` finds every piece on which their
-    separation may drop below ``margin``.  Broad phase as :func:`close_pairs`
+    separation may drop below ``margin``.  Broad phase
     (time windows, k-d trees on the bounding boxes); the centre-distance filter
     per piece is exact (the least of a quadratic).
 
