@@ -450,9 +450,10 @@ def test_backing_away_from_contact_is_no_clearance_violation():
     # starting face to face with the docked root, the helper backs straight off: never closer than it was
     route = [[0, W, 0, 0.0], [4, W + 0.2, 0, 0.0]]
     assert check_plan(_lone_root_with(route, [W, 0, 0.0])) == ()
-    # but sliding along it at that distance, or turning there, is not allowed
+    # sliding along its face, the separation first holds at 0 and then grows: no closer, so allowed
     slide = [[0, W, 0, 0.0], [4, W, 0.2, 0.0]]
-    assert check_plan(_lone_root_with(slide, [W, 0, 0.0])) == () or True  # touching while sliding: no closer
+    assert check_plan(_lone_root_with(slide, [W, 0, 0.0])) == ()
+    # but turning there sweeps a corner into it
     turn = [[0, W, 0, 0.0], [2, W, 0, 0.5]]
     (v,) = check_plan(_lone_root_with(turn, [W, 0, 0.0]))
     assert v.kind == "collision" and "overlap" in v.message

@@ -29,7 +29,7 @@ _NAMES = {
                      "RootedTree", "Unfolding", "Assignment", "Action", "Group", "Kinematics", "ScheduledAction",
                      "Choreography", "Plan", "SCHEDULES"], "model"),
     **dict.fromkeys(["square_separation", "box_separation", "point_speed", "Segments", "lowest_separations", "RESOLUTION", "SLACK",
-                     "track_pieces", "tracks_clear"], "separation"),
+                     "tracks_clear"], "separation"),
     **dict.fromkeys(["validate", "check_structure", "check_floor", "check_poses", "check_id", "check_kinematics",
                      "overlapping", "MAX_ID_BYTES", "MAX_FLOOR_EXTENT", "MAX_MANOEUVRE_STEPS"], "validation"),
     **dict.fromkeys(["find_root", "connector_counts", "rooted_tree"], "root_search"),

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RESOLUTION", "SLACK", "Segments", "box_separation", "lowest_separations", "point_speed", "square_separation", "track_pieces",
+__all__ = ["RESOLUTION", "SLACK", "Segments", "box_separation", "lowest_separations", "point_speed", "square_separation",
            "tracks_clear"]
 
 # Corners of the unit square (half side 1) in the body frame.
@@ -263,7 +263,7 @@ def lowest_separations(seg: Segments, width: float, threshold, resolution: float
     return bad, worst[bad], seg.t0[bad] + at[bad] * span, seg.t0[bad] + hi * span
 
 
-def track_pieces(a: np.ndarray, b: np.ndarray) -> Segments:
+def _track_pieces(a: np.ndarray, b: np.ndarray) -> Segments:
     """The linear pieces of two tracks (rows ``[t, x, y, theta]``) over their merged row times.
 
     Each entity stands still before its first and after its last row.
@@ -285,7 +285,7 @@ def tracks_clear(a: np.ndarray, b: np.ndarray, width: float, threshold: float, r
     backing away from one it touches).  Thresholds are read with :data:`SLACK`, so that bodies sliding
     along exactly at a threshold pass.
     """
-    seg = track_pieces(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    seg = _track_pieces(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
     # centres farther apart than the two squares' circumradii and the threshold: clear, no swept test
     d0, dd = seg.a0[:, :2] - seg.b0[:, :2], (seg.a1[:, :2] - seg.b1[:, :2]) - (seg.a0[:, :2] - seg.b0[:, :2])
     ll = np.einsum("ij,ij->i", dd, dd)

@@ -7,13 +7,12 @@ solves this by planning the *disassembly*: repeatedly remove a module that
 could be the last to dock - a leaf of what is left (its children are gone),
 not the root, whose staging node is reachable on the routing grid from outside
 the remaining structure and whose path staging node -> staging point ->
-target (and its helper's lane) keeps at least w from every remaining module,
-and, where possible, where it and its helper can turn on the spot at their
-staging points: the circle a turning cube sweeps (radius w/sqrt(2)) should
-clear every remaining module's square.  Two modules can be in each other's
-way there, so this is a preference: a module whose turns are clear is
-removed before one whose turns are not, and modules in the way of a turn
-that dock later wait for it.
+target (and its helper's lane) is clear of every remaining module (legs as
+swept squares keeping the clearance), and where it and its helper can turn
+on the spot at their staging points: the disc a turning square sweeps
+(radius w/sqrt(2)) clears every remaining module's square.  The staging
+point is one cell out, or two or three where that is what clears the turn
+(:data:`STAGES`); modules in the way of a turn that dock later wait for it.
 The reverse of the removal sequence is an assembly order.  Removing a module
 only frees space and turns parents into leaves, so a removable module stays
 removable: the greedy removal finds an order whenever one exists (for this
@@ -33,7 +32,7 @@ assembly plans.  IEEE Trans. Robotics and Automation 6(2).
 from __future__ import annotations
 
 import heapq
-from collections import Counter, defaultdict, deque
+from collections import Counter, defaultdict
 from dataclasses import dataclass
 
 import networkx as nx
@@ -43,6 +42,7 @@ from scipy.spatial import cKDTree
 from smores_cli.core import PlanningError, id_key
 
 from .footprints import Region, leg_separation, stand_nodes, turn_nodes, wall_edges
+from .spacetime import flood_states
 from .staging import Lane, lane_points
 
 __all__ = ["DockingOrder", "docking_order"]
@@ -367,7 +367,6 @@ class _Peeling:
         self.deferred = set()  # pending because allowed() said no (a rule, not geometry)
         self.interest = defaultdict(set)
         self.why = {}
-        self.turn_watch = defaultdict(set)  # rank in the way of turns -> modules found whose turns it blocks
         self.left = Counter(a.to for a in act.values())  # children not yet removed
         self.removed = []
         # a removed module frees the lanes it blocked: those of the modules within this of it
@@ -378,23 +377,10 @@ class _Peeling:
 
     def grow(self, seeds) -> list:
         """Reach more states (node, axis) from ``seeds``; return the nodes reached for the first time."""
-        grid, reached, walled = self.grid, self.reached, self.walled
-        queue = deque(st for st in dict.fromkeys(seeds) if st not in reached and self.unheld(st[0]))
-        reached.update(queue)
-        new = []
-        while queue:
-            n, a = queue.popleft()
-            if n not in self.outside:
-                self.outside.add(n)
-                new.append(n)
-            nxt = [(m, a) for m in grid.along[a][n]
-                   if m is not None and self.unheld(m) and (min(n, m), max(n, m)) not in walled]
-            if self.turn_count[n] == 0:
-                nxt.append((n, 1 - a))
-            for st in nxt:
-                if st not in reached:
-                    reached.add(st)
-                    queue.append(st)
+        added = flood_states(self.grid, seeds, self.unheld, self.walled, lambda n: self.turn_count[n] == 0,
+                             self.reached)
+        new = list(dict.fromkeys(n for n, _ in added if n not in self.outside))
+        self.outside.update(new)
         return new
 
     def lane_for(self, m):
@@ -454,12 +440,9 @@ class _Peeling:
         self.push(m)
 
     def push(self, m) -> None:
-        """On the heap, modules whose turns are clear first (see the module docstring)."""
-        in_way = [k for k in self.approaches[(m, self.chosen[m])].turns if self.alive[k]]
-        for k in in_way:
-            self.turn_watch[k].add(m)
+        """On the heap of modules that can dock last now: the deepest, farthest out first."""
         radial = float(np.hypot(*self.targets[m][:2]))
-        heapq.heappush(self.heap, (bool(in_way), -self.depth[m], -round(radial, 9), -self.rank[m], m))
+        heapq.heappush(self.heap, (-self.depth[m], -round(radial, 9), -self.rank[m], m))
 
     def run(self) -> tuple:
         """Remove every module; return the docking order (the removals reversed)."""
@@ -473,11 +456,9 @@ class _Peeling:
                     self.check(m)
                 if not self.heap:
                     raise _no_order(self.pending, self.why, self.blocking_cycle())
-            blocked, _, _, _, m = heapq.heappop(self.heap)
-            if not self.alive[self.rank[m]] or (blocked and not any(self.alive[k] for k in
-                                                                     self.approaches[(m, self.chosen[m])].turns)):
-                continue  # removed already, or pushed again since with its turns clear
-            self.remove(m)
+            m = heapq.heappop(self.heap)[-1]
+            if self.alive[self.rank[m]]:  # else removed already
+                self.remove(m)
         return tuple(reversed(self.removed))
 
     def blocking_cycle(self) -> list:
@@ -514,9 +495,6 @@ class _Peeling:
         lane, later = self.found[m]  # what is in the way of its turns and docks later waits for them
         turns = self.approaches[(m, self.chosen[m])].turns
         self.found[m] = (lane, later + [ids[k] for k in turns if not alive[k] and ids[k] not in later])
-        for j in sorted(self.turn_watch.pop(rank[m], ()), key=id_key):
-            if alive[rank[j]] and not any(alive[k] for k in self.approaches[(j, self.chosen[j])].turns):
-                self.push(j)
         self.front.remove(m)
         self.ends_left -= m in self.root_ends
         seeds = []

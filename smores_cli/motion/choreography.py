@@ -11,8 +11,8 @@ Every module's trajectory from where it stands to docked:
 3. **Route** each action in that order by prioritized planning (Silver 2005;
    Binder et al. 2019) on a space-time reservation table
    (:mod:`smores_cli.motion.spacetime`): the earliest window in which the action's
-   footprint (every node within ``sqrt(w^2 + c^2/4)`` of its manoeuvre) is
-   free, its staging nodes can be entered and its helper can leave its
+   footprint (the nodes its square-body manoeuvre keeps clear,
+   :mod:`smores_cli.motion.footprints`) is free, its staging nodes can be entered and its helper can leave its
    parking node afterwards is found; the module (and its helper) are routed
    by A* to their staging nodes to arrive by then (a weighted A* guided by
    the distance around the structure where the Manhattan heuristic fails),
@@ -23,7 +23,7 @@ Every module's trajectory from where it stands to docked:
    cannot be found at the first window is tried at later ones (*wait*) before
    the plan fails with an error naming the module.
 4. **Dock** (Sec. 5.3.2-5.3.3, :mod:`smores_cli.motion.staging`): staging node ->
-   staging point one cell out along the face normal, turn to the target
+   staging point one (to three) cells out along the face normal, turn to the target
    heading (the ideal outcome y' = theta' = 0 of the Eq. 6 pose adjustment),
    straight approach with the heading held at ``approach_speed``, and
    ``dock_time`` for the EP-Faces.  A LEFT/RIGHT dock is pushed home by the
@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -69,6 +68,7 @@ from .spacetime import (
     Reservations,
     breadth_first,
     distance_field,
+    flood_states,
     search,
 )
 from .staging import helper_points
@@ -123,10 +123,9 @@ class _Planner:
                                 "none", field="helpers", subject="poses")
         self.order = docking_order(self.target, self.plan.groups, self.root, grid, w, kin.cell,
                                    keep_groups=self.mode == "paper", clearance=self.clearance)
-        self.phases, self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}, {}
+        self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}
         self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
         for m, lane in self.order.lanes.items():
-            self.phases[m] = lane.phases(grid, w, kin.cell)
             regions[m] = lane.regions(grid, w, kin.cell)
             self.phase_nodes[m] = [hold_nodes(grid, x, w, 0.0) for x in regions[m]]
             self.phase_turns[m] = [turn_nodes(grid, x, w, 0.0) for x in regions[m]]
@@ -711,18 +710,9 @@ def _conflicts(regions: dict, gap: float) -> list:
 def _reachable(grid, held: set, walls: set, turns: set) -> set:
     """States ``(node, axis)`` from which a module can drive out to the grid's border past the finished
     structure: along its axis, off the ``held`` nodes and ``walls``, turning only off the ``turns`` nodes."""
-    reached = {(n, a) for n in grid.border() if n not in held for a in (0, 1)}
-    queue = deque(sorted(reached))
-    while queue:
-        n, a = queue.popleft()
-        nxt = [(m, a) for m in grid.along[a][n] if m is not None and m not in held and (min(n, m), max(n, m))
-               not in walls]
-        if n not in turns:
-            nxt.append((n, 1 - a))
-        for st in nxt:
-            if st not in reached:
-                reached.add(st)
-                queue.append(st)
+    reached = set()
+    flood_states(grid, [(n, a) for n in sorted(grid.border()) for a in (0, 1)], lambda n: n not in held, walls,
+                 lambda n: n not in turns, reached)
     return reached
 
 

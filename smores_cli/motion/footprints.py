@@ -74,11 +74,6 @@ class Region:
         return Region(rects=((float(c[0]), float(c[1]), float(h[0]), float(h[1])),))
 
     @staticmethod
-    def swept(points, width: float) -> Region:
-        """A square of side ``width`` at any heading moved along a polyline: the disc R = w / sqrt(2) swept."""
-        return Region(capsules=((np.atleast_2d(np.asarray(points, dtype=float)), width / math.sqrt(2)),))
-
-    @staticmethod
     def leg(a, b, width: float) -> Region:
         """A square of side ``width`` that turns in place at a (to face b), drives straight to b with its
         heading along the leg, and turns in place at b: two discs of radius w / sqrt(2) and the rectangle

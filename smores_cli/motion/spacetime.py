@@ -13,10 +13,7 @@ Safety rule.  During step ``k`` (the time ``[k tau, (k+1) tau)``) a module
 modules never hold the same node in the same step.  With ``c >= w`` this keeps
 their centres at least ``c >= w`` apart: two centres that move synchronously
 at the same speed between distinct pairs of grid nodes never come closer than
-one cell (checked exhaustively over the neighbour offsets).  Things that are
-not on the grid (a docked module, a docking manoeuvre) hold every node within
-``r = sqrt(w^2 + (c/2)^2)`` of them: a centre on an edge whose two end nodes lie
-outside that radius is at least ``w`` from them.
+one cell (checked exhaustively over the neighbour offsets).
 
 Squares, not points (safety contract v2).  A module on the grid is an
 axis-aligned square of side w; turning in place it sweeps the disc of radius
@@ -56,11 +53,13 @@ from scipy.sparse.csgraph import dijkstra
 
 from smores_cli.core import point_path_distance
 
-__all__ = ["Grid", "Reservations", "breadth_first", "clearance_radius", "distance_field", "flood", "search"]
+__all__ = ["Grid", "Reservations", "breadth_first", "clearance_radius", "distance_field", "flood_states", "search"]
 
 
 def clearance_radius(width: float, cell: float) -> float:
-    """r = sqrt(w^2 + (c/2)^2), metres: the radius around an off-grid centre whose nodes it holds."""
+    """r = sqrt(w^2 + (c/2)^2), metres: a centre on an edge whose two end nodes lie outside r of a point is at
+    least w from it (the centre-distance rule before the square footprints of :mod:`.footprints`; the
+    random-tree generator sizes its channels with it)."""
     return math.sqrt(width * width + cell * cell / 4)
 
 
@@ -160,19 +159,26 @@ class Grid:
         return abs(ai - bi), abs(aj - bj)
 
 
-def flood(grid: Grid, seeds, passable, reached: set, walls=None) -> list:
-    """Grow ``reached`` from ``seeds`` over nodes where ``passable(node)``, not across the edges in ``walls``
-    (pairs ``(u, v)``, u < v); return the nodes added, in order."""
-    added = [n for n in dict.fromkeys(seeds) if n not in reached and passable(n)]
-    reached.update(added)
-    queue = deque(added)
+def flood_states(grid: Grid, seeds, passable, walled, turnable, reached: set) -> list:
+    """Grow ``reached``, a set of states ``(node, axis)``, from ``seeds``: a module drives along its axis to
+    a ``passable`` neighbour not across a ``walled`` edge (pairs u < v), and turns where ``turnable(node)``.
+
+    Returns the states added, in order.
+    """
+    queue = deque(st for st in dict.fromkeys(seeds) if st not in reached and passable(st[0]))
+    reached.update(queue)
+    added = list(queue)
+    along = grid.along
     while queue:
-        u = queue.popleft()
-        for v in grid.neighbours(u):
-            if v not in reached and passable(v) and not (walls and (min(u, v), max(u, v)) in walls):
-                reached.add(v)
-                added.append(v)
-                queue.append(v)
+        n, a = queue.popleft()
+        nxt = [(m, a) for m in along[a][n] if m is not None and passable(m) and (min(n, m), max(n, m)) not in walled]
+        if turnable(n):
+            nxt.append((n, 1 - a))
+        for st in nxt:
+            if st not in reached:
+                reached.add(st)
+                queue.append(st)
+                added.append(st)
     return added
 
 

@@ -690,10 +690,10 @@ def _thresholds(ctx: _Context, ids: list, seg) -> np.ndarray:
     index = {"a": seg.i, "b": seg.j}
     if ctx.clearance > 0:
         state = {}
+        docked_at = np.array([docked.get(e, math.inf) for e in ids])
         for side in ("a", "b"):
             who = index[side]
-            d = np.array([docked.get(ids[e], math.inf) for e in range(len(ids))])[who]
-            is_docked = mid >= d
+            is_docked = mid >= docked_at[who]
             is_busy = np.zeros(len(seg), dtype=bool)
             for e in np.unique(who):
                 sel = who == e
