@@ -69,14 +69,18 @@ def assemble_one(job: tuple) -> tuple:
     return n, noise, outcome.success, ratio, sum(r.retries for r in outcome.actions), outcome.sim_time / wall
 
 
-def assemble(sizes: list, seeds: int, jobs: int) -> None:
+def assemble(sizes: list, seeds: int, jobs: int, noises=tuple(NOISE)) -> None:
     print("| modules | noise | assembled | median makespan / planned | retries | median real-time factor |")
     print("|---:|---|---:|---:|---:|---:|")
-    work = [(n, seed, noise) for n in sizes for noise in NOISE for seed in range(seeds)]
+    work = [(n, seed, noise) for n in sizes for noise in noises for seed in range(seeds)]
     with ProcessPoolExecutor(jobs) as pool:
-        rows = list(pool.map(assemble_one, work))
+        rows = []
+        for row in pool.map(assemble_one, work):
+            rows.append(row)
+            print(f"bench_sim: {len(rows)}/{len(work)}: n={row[0]}, {row[1]}: "
+                  f"{'assembled' if row[2] else 'FAILED'}, {row[4]} retries", file=sys.stderr, flush=True)
     for n in sizes:
-        for noise in NOISE:
+        for noise in noises:
             got = [r for r in rows if r[0] == n and r[1] == noise]
             ok = [r for r in got if r[2]]
             ratio = f"{statistics.median(r[3] for r in ok):.2f}" if ok else "-"
@@ -92,10 +96,13 @@ def main(argv=None) -> int:
     parser.add_argument("--assemble-sizes", default="10,20,40", help="random tree sizes for --assemble")
     parser.add_argument("--seeds", type=int, default=4, help="instances per size for --assemble")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="simulations at a time for --assemble")
+    parser.add_argument("--noise", choices=("both", *NOISE), default="both",
+                        help="motion-capture noise for --assemble: both settings, or one")
     parser.add_argument("--log", action="store_true", help="with the MCAP log (to a temporary file)")
     args = parser.parse_args(argv)
     if args.assemble:
-        assemble([int(s) for s in args.assemble_sizes.split(",") if s], args.seeds, args.jobs)
+        noises = tuple(NOISE) if args.noise == "both" else (args.noise,)
+        assemble([int(s) for s in args.assemble_sizes.split(",") if s], args.seeds, args.jobs, noises)
         return 0
     print("| case | modules | simulated s | wall s | real-time factor | result |")
     print("|---|---:|---:|---:|---:|---|")

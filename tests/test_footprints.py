@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from smores_cli.core.separation import square_separation
 from smores_cli.motion.footprints import (
+    NodePatterns,
     Region,
     hold_nodes,
     leg_separation,
@@ -119,3 +120,25 @@ def test_lane_region_is_the_swept_rectangle():
     assert float(region_separation([(W, 0.05)], (W / 2, W / 2), lane)[0]) == pytest.approx(0.0)
     got = float(region_separation([(W + 0.01, 0.1 + W + 0.01)], (W / 2, W / 2), lane)[0])
     assert got == pytest.approx(math.hypot(0.01, 0.01))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(st.floats(-0.75, 0.75), st.floats(-0.75, 0.75)), st.tuples(st.floats(-0.3, 0.3),
+       st.floats(-0.3, 0.3)), st.sampled_from(["lane", "leg", "square", "union"]), st.floats(0.0, 0.012))
+def test_node_patterns_equal_the_direct_node_sets(a, d, kind, gap):
+    """Cached per offset in the cell and shifted back, the node sets are those of hold_nodes and turn_nodes
+    on the routing grid itself, near its border too (nodes off the grid dropped)."""
+    a = np.array(a)
+    b = a + (np.array([d[0], 0.0]) if kind == "lane" else np.array(d))
+    region = {"lane": lambda: Region.lane(a, b, W), "leg": lambda: Region.leg(a, b, W),
+              "square": lambda: Region.square(a[0], a[1], W),
+              "union": lambda: Region.leg(a, b, W) | Region.square(b[0], b[1], W)}[kind]()
+    patterns = NodePatterns(GRID, W)
+    for shift in (np.zeros(2), np.array([3 * C, -2 * C])):  # a second region a whole number of cells away
+        moved = region.shifted(*shift)
+        assert patterns.hold(moved, gap) == hold_nodes(GRID, moved, W, gap)
+        assert patterns.turn(moved, gap) == turn_nodes(GRID, moved, W, gap)
+    x, y = a + d
+    square = Region.square(x, y, W)
+    assert patterns.docked(x, y, gap) == (stand_nodes(GRID, square, W, gap), wall_edges(GRID, square, W, gap),
+                                          turn_nodes(GRID, square, W, gap))

@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 
 from smores_cli.core import PlanningError, id_key
 
-from .footprints import Region, leg_separation, stand_nodes, turn_nodes, wall_edges
+from .footprints import NodePatterns, leg_separation
 from .spacetime import flood_states
 from .staging import Lane, lane_points
 
@@ -340,11 +340,10 @@ class _Peeling:
         self.walled: set = set()  # edges some target in place keeps modules off
         self.turn_count = defaultdict(int)  # node -> targets in place next to which nobody turns there
         self.holds, self.walls, self.turns = {}, {}, {}
+        patterns = NodePatterns(grid, width)
         for m in self.ids:
-            square = Region.square(targets[m][0], targets[m][1], width)
-            self.holds[m] = sorted(stand_nodes(grid, square, width, clearance))
-            self.walls[m] = sorted(wall_edges(grid, square, width, clearance))
-            self.turns[m] = sorted(turn_nodes(grid, square, width, clearance))
+            holds, walls, turns = patterns.docked(targets[m][0], targets[m][1], clearance)
+            self.holds[m], self.walls[m], self.turns[m] = sorted(holds), sorted(walls), sorted(turns)
             for n in self.holds[m]:
                 self.count[n] += 1
             for e in self.walls[m]:

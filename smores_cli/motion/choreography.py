@@ -65,7 +65,7 @@ from smores_cli.core import (
 )
 
 from .assembly_order import docking_order
-from .footprints import Region, hold_nodes, segment_box_distance, stand_nodes, turn_nodes, wall_edges
+from .footprints import NodePatterns, segment_box_distance
 from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
@@ -115,7 +115,7 @@ class _Planner:
         hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
         self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
         self.fields = {}  # goal node -> distance field, for the current action's attempts
-        self._patterns = {}  # a docked square's node sets, by its offset in its cell
+        self.patterns = NodePatterns(self.grid, self.width)  # node sets by shape and offset in the cell
 
     # -- set-up ---------------------------------------------------------------------------------------
     def prepare(self):
@@ -135,8 +135,8 @@ class _Planner:
             if lane.helper_node is not None:  # the two legs (and the module's wait at S) keep apart
                 self.together[m] = not _conflicts({0: [regions[m][0] | regions[m][1]], 1: [regions[m][4]]},
                                                   SIDE_CLEARANCE)
-            self.phase_nodes[m] = [hold_nodes(grid, x, w, 0.0) for x in regions[m]]
-            self.phase_turns[m] = [turn_nodes(grid, x, w, 0.0) for x in regions[m]]
+            self.phase_nodes[m] = [self.patterns.hold(x, 0.0) for x in regions[m]]
+            self.phase_turns[m] = [self.patterns.turn(x, 0.0) for x in regions[m]]
             self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
             # where nobody may stand while it docks or once it is docked (nor stand idle where it could no
             # longer turn to leave)
@@ -173,26 +173,7 @@ class _Planner:
     def docked_nodes(self, target) -> tuple:
         """(held nodes, walled edges, no-turn nodes) of a docked module at ``target``: where a grid module
         would come within the clearance of its square standing, driving, or turning in place."""
-        grid, c = self.grid, self.grid.cell
-        i0, j0 = math.floor(target[0] / c), math.floor(target[1] / c)
-        key = (round(target[0] - i0 * c, 9), round(target[1] - j0 * c, 9))
-        pattern = self._patterns.get(key)
-        if pattern is None:  # the sets relative to the cell the target is in: the same for every such offset
-            local = Grid(c, (-6, -6), (7, 7))
-            square = Region.square(key[0], key[1], self.width)
-            ij = local.ij
-            pattern = self._patterns[key] = (
-                [ij(n) for n in stand_nodes(local, square, self.width, self.clearance)],
-                [(ij(u), ij(v)) for u, v in wall_edges(local, square, self.width, self.clearance)],
-                [ij(n) for n in turn_nodes(local, square, self.width, self.clearance)])
-
-        def at(ij):
-            return grid.node(ij[0] + i0, ij[1] + j0)
-        held = {n for n in map(at, pattern[0]) if n is not None}
-        walls = {(min(u, v), max(u, v)) for u, v in ((at(a), at(b)) for a, b in pattern[1])
-                 if u is not None and v is not None}
-        turns = {n for n in map(at, pattern[2]) if n is not None}
-        return held, walls, turns
+        return self.patterns.docked(target[0], target[1], self.clearance)
 
     # -- moving idle entities out of the way ------------------------------------------------------------
     def follow(self, e, path):

@@ -39,7 +39,7 @@ import numpy as np
 
 from smores_cli.core import box_separation
 
-__all__ = ["Region", "hold_nodes", "leg_separation", "rect_gap", "region_separation", "segment_box_distance", "stand_nodes",
+__all__ = ["NodePatterns", "Region", "hold_nodes", "leg_separation", "rect_gap", "region_separation", "segment_box_distance", "stand_nodes",
            "turn_nodes", "wall_edges"]
 
 
@@ -87,6 +87,28 @@ class Region:
         c = (a + b) / 2
         phi = math.atan2(b[1] - a[1], b[0] - a[0])
         return Region(capsules=discs, turned=((float(c[0]), float(c[1]), length / 2 + width / 2, width / 2, phi),))
+
+    def anchor(self) -> tuple:
+        """A point of the region (its first rectangle's centre or capsule's first point), metres."""
+        if self.rects:
+            return self.rects[0][0], self.rects[0][1]
+        if self.capsules:
+            return float(self.capsules[0][0][0, 0]), float(self.capsules[0][0][0, 1])
+        return self.turned[0][0], self.turned[0][1]
+
+    def shifted(self, dx: float, dy: float) -> Region:
+        """The region translated by ``(dx, dy)`` metres."""
+        d = np.array([dx, dy])
+        return Region(tuple((cx + dx, cy + dy, hx, hy) for cx, cy, hx, hy in self.rects),
+                      tuple((np.asarray(pts) + d, rho) for pts, rho in self.capsules),
+                      tuple((cx + dx, cy + dy, hx, hy, th) for cx, cy, hx, hy, th in self.turned))
+
+    def key(self) -> tuple:
+        """A hashable description of the region's shape and place (to 1 nm)."""
+        return (tuple(round(v, 9) for r in self.rects for v in r), len(self.rects),
+                tuple((tuple(np.round(np.asarray(pts, dtype=float), 9).ravel().tolist()), round(rho, 9))
+                      for pts, rho in self.capsules),
+                tuple(round(v, 9) for r in self.turned for v in r))
 
     def __or__(self, other: Region) -> Region:
         return Region(self.rects + other.rects, self.capsules + other.capsules, self.turned + other.turned)
@@ -197,9 +219,9 @@ def _candidates(grid, region: Region, reach: float) -> tuple:
     jj = np.arange(math.floor((lo[1] - reach) / c), math.ceil((hi[1] + reach) / c) + 1)
     ii, jj = np.meshgrid(ii, jj, indexing="ij")
     ij = np.column_stack([ii.ravel(), jj.ravel()])
-    nodes = [grid.node(int(i), int(j)) for i, j in ij]
-    keep = [k for k, n in enumerate(nodes) if n is not None]
-    return [nodes[k] for k in keep], ij[keep] * c
+    a, b = ij[:, 0] - grid.i0, ij[:, 1] - grid.j0
+    keep = (a >= 0) & (a < grid.ni) & (b >= 0) & (b < grid.nj)
+    return (a[keep] * grid.nj + b[keep]).tolist(), ij[keep] * c
 
 
 def hold_nodes(grid, region: Region, width: float, gap: float) -> set:
@@ -252,3 +274,74 @@ def turn_nodes(grid, region: Region, width: float, gap: float) -> set:
     dist = region_separation(xy, np.zeros(2), region)  # a point: its distance (negative inside a rectangle)
     near = dist < rho + gap
     return {n for n, bad in zip(nodes, near) if bad}
+
+
+class NodePatterns:
+    """Node sets of many regions (:func:`hold_nodes`, :func:`turn_nodes`, a docked square's
+    :func:`stand_nodes`, :func:`wall_edges` and :func:`turn_nodes`), each shape worked out once per offset
+    in its cell.
+
+    Regions that differ by whole cells hold the same pattern of nodes,
+    shifted: targets lie on the w lattice and the grid has cells of c, so a
+    large structure repeats a few dozen offsets.  Each region is moved to the
+    cell of the origin, its node pattern computed there on a small grid (or
+    taken from the cache) and moved back; nodes off the routing grid are
+    dropped, as the functions themselves drop them.  A node whose distance is
+    the threshold to within float rounding (1e-15 m) may fall either way.
+
+    Parameters
+    ----------
+    grid : Grid
+        The routing grid (:class:`smores_cli.motion.spacetime.Grid`).
+    width : float
+        Module width w, metres.
+    """
+
+    def __init__(self, grid, width: float):
+        self.grid, self.width = grid, float(width)
+        self._cache = {}
+
+    def hold(self, region: Region, gap: float) -> set:
+        """:func:`hold_nodes` of ``region`` (``gap`` in metres)."""
+        return self._shift(self._pattern(region, hold_nodes, gap))
+
+    def turn(self, region: Region, gap: float) -> set:
+        """:func:`turn_nodes` of ``region``."""
+        return self._shift(self._pattern(region, turn_nodes, gap))
+
+    def docked(self, x: float, y: float, gap: float) -> tuple:
+        """(stand nodes, wall edges ``(u, v)`` with u < v, turn nodes) of an axis-aligned square of side w
+        docked at ``(x, y)``: where a grid module comes within ``gap`` of it standing, driving or turning."""
+        square = Region.square(x, y, self.width)
+        walls = set()
+        pattern, (i0, j0) = self._pattern(square, wall_edges, gap, pairs=True)
+        for u, v in pattern:
+            nu, nv = self.grid.node(u[0] + i0, u[1] + j0), self.grid.node(v[0] + i0, v[1] + j0)
+            if nu is not None and nv is not None:
+                walls.add((min(nu, nv), max(nu, nv)))
+        return (self._shift(self._pattern(square, stand_nodes, gap)), walls,
+                self._shift(self._pattern(square, turn_nodes, gap)))
+
+    def _shift(self, found) -> set:
+        pattern, (i0, j0) = found
+        node = self.grid.node
+        return {n for n in (node(i + i0, j + j0) for i, j in pattern) if n is not None}
+
+    def _pattern(self, region: Region, find, gap: float, pairs: bool = False):
+        """``(pattern, (i0, j0))``: what ``find`` gives for ``region`` moved by ``-(i0, j0)`` cells, as
+        lattice ``(i, j)`` (pairs of them for edges)."""
+        grid, c = self.grid, self.grid.cell
+        x, y = region.anchor()
+        i0, j0 = math.floor(x / c), math.floor(y / c)
+        local = region.shifted(-i0 * c, -j0 * c)
+        key = (find.__name__, round(float(gap), 12), local.key())
+        pattern = self._cache.get(key)
+        if pattern is None:
+            lo, hi = local.bounds()
+            reach = self.width + c + max(gap, 0.0)  # at least what any of the searches reaches out
+            small = type(grid)(c, (math.floor((lo[0] - reach) / c) - 1, math.floor((lo[1] - reach) / c) - 1),
+                               (math.ceil((hi[0] + reach) / c) + 1, math.ceil((hi[1] + reach) / c) + 1))
+            got = find(small, local, self.width, gap)
+            pattern = self._cache[key] = ([(small.ij(u), small.ij(v)) for u, v in got] if pairs
+                                          else [small.ij(n) for n in got])
+        return pattern, (i0, j0)
