@@ -13,7 +13,7 @@ their ratio, the real-time factor.  Targets (issue 17, with the log on):
 helper per five, ``--seeds`` instances each) to the end, without and with
 motion-capture noise (2 mm, 0.01 rad), two at a time, and reports how many
 assemble, the median ratio of simulated to planned makespan, the retries and
-the median real-time factor.
+the median real-time factor and wall seconds (from building the world to the end, planning excluded).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ NOISE = {"none": (0.0, 0.0), "2 mm, 0.01 rad": (0.002, 0.01)}
 
 
 def assemble_one(job: tuple) -> tuple:
-    """One random tree simulated to the end: ``(n, noise, success, makespan/planned, retries, rtf)``."""
+    """One random tree simulated to the end: ``(n, noise, success, makespan/planned, retries, rtf, wall s)``."""
     n, seed, noise = job
     p = plan(random_topology(n, seed), random_floor(n, seed, helpers=max(1, n // 5)), routes=True)
     a = p.assignment
@@ -66,12 +66,13 @@ def assemble_one(job: tuple) -> tuple:
         outcome = execute(p, world, max_time=3 * p.choreography.makespan + 120)
         wall = time.perf_counter() - t0
     ratio = outcome.makespan / p.choreography.makespan if outcome.success else None
-    return n, noise, outcome.success, ratio, sum(r.retries for r in outcome.actions), outcome.sim_time / wall
+    return n, noise, outcome.success, ratio, sum(r.retries for r in outcome.actions), outcome.sim_time / wall, wall
 
 
 def assemble(sizes: list, seeds: int, jobs: int, noises=tuple(NOISE)) -> None:
-    print("| modules | noise | assembled | median makespan / planned | retries | median real-time factor |")
-    print("|---:|---|---:|---:|---:|---:|")
+    print("| modules | noise | assembled | median makespan / planned | retries | median real-time factor "
+          "| median wall s |")
+    print("|---:|---|---:|---:|---:|---:|---:|")
     work = [(n, seed, noise) for n in sizes for noise in noises for seed in range(seeds)]
     with ProcessPoolExecutor(jobs) as pool:
         rows = []
@@ -85,7 +86,8 @@ def assemble(sizes: list, seeds: int, jobs: int, noises=tuple(NOISE)) -> None:
             ok = [r for r in got if r[2]]
             ratio = f"{statistics.median(r[3] for r in ok):.2f}" if ok else "-"
             print(f"| {n} | {noise} | {len(ok)}/{len(got)} | {ratio} | {sum(r[4] for r in got)} | "
-                  f"{statistics.median(r[5] for r in got):.1f} |", flush=True)
+                  f"{statistics.median(r[5] for r in got):.1f} | {statistics.median(r[6] for r in got):.0f} |",
+                  flush=True)
 
 
 def main(argv=None) -> int:
