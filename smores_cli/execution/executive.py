@@ -158,6 +158,7 @@ class _Runner:
         self.frame: dict = {}  # entity -> frame (x, y, theta) taking its planned route and goals to measured ones
         self.frames: dict = {}  # action module -> its frame
         self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
+        self.approaching: dict = {}  # entity -> action module, from its energise until connected (logged)
         self.failed: str | None = None
         self.tau = 0.0
         # at equal times (the plan makes a dependency's dock end when its dependent's approach begins)
@@ -272,9 +273,11 @@ class _Runner:
             return True
         if kind == "energise":
             self.fleet.set_connector(m, a.face, True)
+            self.approaching[m] = m
             return True
         if kind == "energise-helper":
             self.fleet.set_connector(who, Face.TOP, True)
+            self.approaching[who] = m
             self.frame[who] = self._frame_onto(m)  # the helper docks to the module where it stands
             return True
         if kind == "confirm-pickup":
@@ -314,6 +317,7 @@ class _Runner:
 
     def _connected(self, who, m, what):
         rec = self.records[m]
+        self.approaching.pop(who, None)
         if what == "docked":
             rec.docked, rec.outcome = self.fleet.time(), "docked"
             self.docked.add(m)
@@ -334,7 +338,7 @@ class _Runner:
         if st["mode"] == "align":
             done, xp, yp, thp = aligned(pose, st["goal"], st["axis"], tol_offset=0.003, tol_heading=0.02)
             if self.log is not None:
-                self.log.alignment(now, who, xp, yp, thp, st["axis"])
+                self.log.alignment(now, who, xp, yp, thp, st["axis"], phase="adjust")
             st["ok"] = st["ok"] + 1 if done else 0
             off = yp if st["axis"] == "y" else xp
             if st["ok"] >= 3 or (now - st["since"] > ALIGN_TIMEOUT and abs(off) <= 0.006 and abs(thp) <= 0.05):
@@ -353,6 +357,8 @@ class _Runner:
                 return self._retry(who, m, "not aligned", again=st.get("then") == "again")
             v, om = adjust_clear(pose, st["goal"], st["axis"], kin.approach_speed)
             return clip(v, om, kin.approach_speed, kin.turn_rate)
+        if st["mode"] in ("wait", "again"):
+            self._log_approach(who, pose)
         if st["mode"] == "wait":
             if st["key"] in self.fleet.connections():
                 self._connected(who, m, st["what"])
@@ -377,6 +383,14 @@ class _Runner:
                 return self._retry(who, m, f"no {st['what']} connection")
             return self._approach_ref(who, st, pose)
         raise AssertionError(st["mode"])  # pragma: no cover
+
+    def _log_approach(self, who, pose):
+        """Log ``who``'s pose in its goal frame while it approaches (Sec. 5.3.3, Fig. 12b), every control tick."""
+        m = self.approaching.get(who)
+        if self.log is not None and m is not None:
+            axis = self._axis(who, m)
+            _, xp, yp, thp = aligned(pose, self._goal(who, m), axis)
+            self.log.alignment(self.fleet.time(), who, xp, yp, thp, axis, phase="approach")
 
     def _span(self, st) -> float:
         """Length of a manoeuvre's approach (m): from its staging point to its goal, at least one cell (the
@@ -518,6 +532,8 @@ class _Runner:
             return 0.0, 0.0
         if e not in self.routes:
             return 0.0, 0.0
+        if e in self.approaching:
+            self._log_approach(e, pose)
         ref = self.cursors[e].at(self.tau)
         if e in self.frame:
             ref.x, ref.y, ref.theta = self._moved(e, (ref.x, ref.y, ref.theta))  # v and omega unchanged

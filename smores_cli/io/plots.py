@@ -33,6 +33,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
@@ -42,7 +44,7 @@ from smores_cli.core import InputError, id_key
 from .output import special_file
 from .runlog import Run
 
-__all__ = ["FAIL_COLOR", "FONT_SIZE", "KINDS", "LABEL_LIMIT", "RESULT_KINDS", "counted", "plot_run", "save_png"]
+__all__ = ["FAIL_COLOR", "FONT_SIZE", "KINDS", "LABEL_LIMIT", "RESULT_KINDS", "counted", "draw_run", "plot_run", "save_png"]
 
 KINDS = ("paths", "alignment", "timeline")
 RESULT_KINDS = ("scaling", "makespan")
@@ -56,6 +58,8 @@ _TRAVEL_COLOR = "#9ecae1"
 _DOCK_COLOR = "#2b7bba"
 FAIL_COLOR = "#d62728"
 _OPEN_COLOR = "#bdbdbd"
+_JOIN_COLOR = "#a1d99b"
+_CARRY_COLOR = "#756bb1"
 FONT_SIZE = 9
 
 
@@ -100,6 +104,37 @@ def _episodes(t: np.ndarray) -> list:
     return [slice(a, b) for a, b in itertools.pairwise(cuts)]
 
 
+# --------------------------------------------------------------------------- colour by docking time
+
+def _docked_in(doc, key: str) -> dict:
+    """``module -> docked`` (s) of the entries of ``doc[key]`` that have a docking time."""
+    items = doc.get(key) if isinstance(doc, dict) else None
+    if not isinstance(items, list):
+        return {}
+    return {i["module"]: float(i["docked"]) for i in items if isinstance(i, dict) and "module" in i
+            and isinstance(i.get("docked"), (int, float)) and not isinstance(i.get("docked"), bool)}
+
+
+def _dock_times(run: Run) -> tuple:
+    """``(id -> docking time (s), what)``: measured (``report.json``), else planned (``plan.json``'s schedule),
+    else ``({}, "")``; read from the attachments only (no messages)."""
+    measured = _docked_in(run.attachments.get("report.json"), "actions")
+    if measured:
+        return measured, "docked at (s)"
+    planned = _docked_in(run.attachments.get("plan.json"), "schedule")
+    return (planned, "docked at, planned (s)") if planned else ({}, "")
+
+
+def _time_colors(modules: list, times: dict):
+    """Colours of ``modules`` by docking time (viridis; modules without one grey) and the mappable of the
+    colour bar."""
+    values = [times[m] for m in modules if m in times]
+    norm = Normalize(min(values), max(max(values), min(values) + 1e-6))
+    cmap = matplotlib.colormaps["viridis"]
+    mappable = ScalarMappable(norm=norm, cmap=cmap)
+    return {m: cmap(norm(times[m])) if m in times else _OPEN_COLOR for m in modules}, mappable
+
+
 # --------------------------------------------------------------------------- paths
 
 def _footprint(x: float, y: float, theta: float, w: float) -> np.ndarray:
@@ -110,18 +145,22 @@ def _footprint(x: float, y: float, theta: float, w: float) -> np.ndarray:
     return local @ np.array([[c, s], [-s, c]]) + (x, y)
 
 
-def _draw_path(ax, module, a: np.ndarray, color, helper: bool, w: float, label: bool) -> None:
+def _draw_path(ax, module, a: np.ndarray, color, helper: bool, w: float, size: float) -> None:
+    """A path, its start circle numbered with the id, its end footprint with the id in it (``size`` pt)."""
     style = "--" if helper else "-"
-    ax.plot(a[:, 1], a[:, 2], style, color=color, lw=1.3, zorder=2)
-    ax.plot(a[0, 1], a[0, 2], "o", ms=5, mfc="white", mec=color, mew=1.4, zorder=3)
+    ax.plot(a[:, 1], a[:, 2], style, color=color, lw=(1.3 if size >= FONT_SIZE else 0.9) * (0.7 if helper else 1.0),
+            alpha=0.7 if helper else 1.0, zorder=2)
+    ax.plot(a[0, 1], a[0, 2], "o", ms=5 if size >= FONT_SIZE else 3.5, mfc="white", mec=color, mew=1.2, zorder=3)
     x, y, theta = a[-1, 1:4]
+    if math.hypot(a[0, 1] - x, a[0, 2] - y) > w / 2:  # not one that stays put (the root)
+        ax.annotate(str(module), (a[0, 1], a[0, 2]), xytext=(3, 3), textcoords="offset points",
+                    fontsize=size * 0.85, color="0.2", zorder=5, gid="start-label")
     ax.add_patch(Polygon(_footprint(x, y, theta, w), closed=True, fc=color, ec="black", lw=0.6, alpha=0.55,
                          zorder=3))
     ax.plot([x, x + 0.5 * w * math.cos(theta)], [y, y + 0.5 * w * math.sin(theta)], color="black", lw=0.8,
             zorder=4)
-    if label:
-        ax.annotate(str(module), (x, y), xytext=(6, 6), textcoords="offset points", fontsize=FONT_SIZE,
-                    color="black", zorder=5)
+    ax.text(x, y, str(module), ha="center", va="center", fontsize=size, color="black", zorder=5,
+            gid="target-label", bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.6})
 
 
 def _paths(run: Run) -> Figure:
@@ -129,19 +168,26 @@ def _paths(run: Run) -> Figure:
     if not ids:
         raise _nothing("/modules/<id>/pose messages")
     modules = [m for m in ids if m not in run.helpers]
-    colors = dict(zip(modules, _colors(len(modules))))
-    label = len(ids) <= LABEL_LIMIT
-    fig = Figure(figsize=(8, 7), layout="constrained")
+    times, what = _dock_times(run)
+    mappable = None
+    if any(m in times for m in modules):
+        colors, mappable = _time_colors(modules, times)
+    else:
+        colors = dict(zip(modules, _colors(len(modules))))
+    size = FONT_SIZE if len(ids) <= LABEL_LIMIT else max(4.0, FONT_SIZE * math.sqrt(LABEL_LIMIT / len(ids)))
+    fig = Figure(figsize=(8, 7) if len(ids) <= LABEL_LIMIT else (11, 9.5), layout="constrained")
     ax = fig.add_subplot()
     for m in ids:
         helper = m in run.helpers
-        _draw_path(ax, m, run.poses[m], _HELPER_COLOR if helper else colors[m], helper, run.module_width, label)
+        _draw_path(ax, m, run.poses[m], _HELPER_COLOR if helper else colors[m], helper, run.module_width, size)
     handles = [Line2D([], [], color="0.3", lw=1.3, label="module path"),
-               Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", label="start"),
-               Line2D([], [], ls="", marker="s", mfc="0.6", mec="black", ms=8, label="end (footprint)")]
+               Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", label="start (id beside it)"),
+               Line2D([], [], ls="", marker="s", mfc="0.6", mec="black", ms=8, label="end footprint (id in it)")]
     if any(m in run.helpers for m in ids):
         handles.insert(1, Line2D([], [], color=_HELPER_COLOR, ls="--", lw=1.3, label="helper path"))
     ax.legend(handles=handles, loc="best", fontsize=FONT_SIZE, framealpha=0.85)
+    if mappable is not None:
+        fig.colorbar(mappable, ax=ax, label=what, shrink=0.8, pad=0.01)
     ax.set_aspect("equal", adjustable="datalim")
     ax.margins(0.06)
     ax.grid(True, lw=0.4, alpha=0.5)
@@ -156,39 +202,82 @@ def _paths(run: Run) -> Figure:
 # --------------------------------------------------------------------------- alignment
 
 _PRIME = {"x": "x\u2032", "y": "y\u2032"}
+_COLUMNS = (("adjust", "(a) pose adjustment (Sec. 5.3.2, Eq. 6)",
+             "time since the pose adjustment began (s)"),
+            ("approach", "(b) approach and dock (Sec. 5.3.3)", "time since the approach began (s)"))
+_ROWS = (("x\u2032 (m)", 1), ("y\u2032 (m)", 2), ("\u03b8\u2032 (rad)", 3))
+
+
+def _phase_episodes(t: np.ndarray, phase: np.ndarray) -> list:
+    """``(phase, slice)`` of each stretch of one phase without a gap (:func:`_episodes`): each adjustment,
+    each approach, each retry's."""
+    cuts = [0, *(np.nonzero(phase[1:] != phase[:-1])[0] + 1), len(t)]
+    out = []
+    for a, b in itertools.pairwise(cuts):
+        out += [(str(phase[a]), slice(a + part.start, a + part.stop)) for part in _episodes(t[a:b])]
+    return out
+
+
+def _lifted(run: Run) -> dict:
+    """``helper -> [modules it lifts]`` from the ``report.json`` attachment (empty without one)."""
+    out: dict = {}
+    for a in _report_actions(run) or []:
+        if a["helper"] is not None:
+            out.setdefault(a["helper"], []).append(a["module"])
+    return out
 
 
 def _alignment(run: Run) -> Figure:
     ids = [m for m, a in run.alignment.items() if len(a)]
     if not ids:
         raise _nothing("/modules/<id>/alignment messages")
-    axes = {m: run.alignment_axis.get(m, "y") for m in ids}
-    mixed = len(set(axes.values())) > 1
+    modules = [m for m in ids if m not in run.helpers]
+    helpers = [m for m in ids if m in run.helpers]
     label = len(ids) <= LABEL_LIMIT
-    fig = Figure(figsize=(9, 6.5), layout="constrained")
-    ax_offset, ax_theta = fig.subplots(2, 1, sharex=True)
-    for m, color in zip(ids, _colors(len(ids))):
+    mappable = None
+    times, what = _dock_times(run) if not label else ({}, "")
+    if any(m in times for m in modules):
+        colors, mappable = _time_colors(modules, times)
+    else:
+        colors = dict(zip(modules, _colors(len(modules))))
+    colors.update({h: _HELPER_COLOR for h in helpers})
+    phases = run.alignment_phase
+    fig = Figure(figsize=(11, 7.5), layout="constrained")
+    axes = fig.subplots(3, 2, sharex="col", sharey="row")
+    lifted = _lifted(run)
+    drawn = set()
+    for m in ids:
         a = run.alignment[m]
-        column = 2 if axes[m] == "y" else 1
-        name = f"{m} ({_PRIME[axes[m]]})" if mixed else str(m)
-        for k, part in enumerate(_episodes(a[:, 0])):
+        phase = np.asarray(phases[m]) if m in phases else np.full(len(a), "adjust")
+        helper = m in run.helpers
+        name = f"helper {m}" + (f" (lifts {', '.join(map(str, lifted[m]))})" if lifted.get(m) else "") \
+            if helper else str(m)
+        for k, part in _phase_episodes(a[:, 0], phase):
+            col = 0 if k == "adjust" else 1
             t = a[part, 0] - a[part, 0][0]
-            style = {"color": color, "lw": 1.2, "marker": "o" if len(t) < 30 else None, "ms": 2.5}  # dots if short
-            ax_offset.plot(t, a[part, column], label=name if label and k == 0 else None, **style)
-            ax_theta.plot(t, a[part, 3], **style)
-    which = " or ".join(sorted({_PRIME[a] for a in axes.values()}, reverse=True))
-    for ax in (ax_offset, ax_theta):
+            style = {"color": colors[m], "lw": 0.9 if helper else 1.2, "ls": "--" if helper else "-",
+                     "marker": "o" if len(t) < 30 else None, "ms": 2.5, "gid": "helper" if helper else "module"}
+            first = label and m not in drawn  # one legend entry per module
+            drawn.add(m)
+            for row, (_, column) in enumerate(_ROWS):
+                axes[row, col].plot(t, a[part, column], label=name if first and row == 0 else None, **style)
+    for col, (_, title, xlabel) in enumerate(_COLUMNS):
+        axes[0, col].set_title(title)
+        axes[-1, col].set_xlabel(xlabel)
+    for row, (ylabel, _) in enumerate(_ROWS):
+        axes[row, 0].set_ylabel(ylabel)
+    for ax in axes.flat:
         ax.axhline(0.0, color="0.4", lw=0.7, zorder=0)
         ax.grid(True, lw=0.4, alpha=0.5)
-    ax_offset.set_ylabel(f"{which} (m)")
-    ax_theta.set_ylabel("\u03b8\u2032 (rad)")
-    ax_theta.set_xlabel("time since the pose adjustment began (s)")
-    ax_offset.set_title(f"controlled offset {which} in the goal frame")
-    ax_theta.set_title("heading error \u03b8\u2032")
     if label:
-        fig.legend(loc="outside right upper", title="module", fontsize=FONT_SIZE, title_fontsize=FONT_SIZE,
+        fig.legend(loc="outside right center", title="module", fontsize=FONT_SIZE, title_fontsize=FONT_SIZE,
                    ncols=1 if len(ids) <= 15 else 2)
-    fig.suptitle(_title(f"Pose adjustment before docking ({counted(len(ids), 'module')})", run))
+    elif mappable is not None:
+        fig.colorbar(mappable, ax=axes, label=what, shrink=0.6)
+    controlled = sorted({_PRIME[run.alignment_axis.get(m, "y")] for m in modules}, reverse=True)
+    note = f"; controlled: {' or '.join(controlled)} and \u03b8\u2032" if controlled else ""
+    counts = counted(len(modules), "module") + (f", {counted(len(helpers), 'helper')} (dashed)" if helpers else "")
+    fig.suptitle(_title("Pose adjustment and approach before docking", run) + f"\n{counts}{note}")
     return fig
 
 
@@ -281,6 +370,55 @@ def _segments(run: Run, action: dict, run_end: float) -> list:
     return [(start, aligned, _TRAVEL_COLOR), (aligned, max(end, aligned), bad)]
 
 
+def _join_legs(run: Run) -> dict:
+    """``id -> (start, end)`` of each entity's first leg onto the routing grid (Sec. 5.3.1; the clearance
+    moves before it included), in run seconds; empty without a ``plan.json`` attachment with routes.
+
+    The legs are the plan's: every entity's motion before the first action starts (the plan clock runs
+    from 0 until then, held only by a reconfiguration's undocking, so the plan times are moved by the
+    first ``start`` event's lateness when the log has one)."""
+    plan = run.attachments.get("plan.json")
+    if not isinstance(plan, dict) or not isinstance(plan.get("routes"), dict):
+        return {}
+    starts = [s["start"] for s in plan.get("schedule") or [] if isinstance(s, dict)
+              and isinstance(s.get("start"), (int, float))]
+    if not starts:
+        return {}
+    first = min(starts)
+    measured = [e["t"] for e in run.events if e["kind"] == "start"]
+    shift = min(measured) - first if measured else 0.0
+    known = {str(m): m for m in run.ids}
+    out = {}
+    for text, rows in plan["routes"].items():
+        try:
+            r = np.asarray(rows, dtype=float).reshape(-1, 4)
+        except (TypeError, ValueError):
+            raise InputError(f"plan.json: routes[{text!r}] is not a list of [t, x, y, theta] rows") from None
+        r = r[r[:, 0] <= first + 1e-9]
+        moves = np.nonzero(np.any(np.abs(np.diff(r[:, 1:], axis=0)) > 1e-9, axis=1))[0]
+        if len(moves):
+            out[known.get(text, text)] = (float(r[moves[0], 0]) + shift, float(r[moves[-1] + 1, 0]) + shift)
+    return out
+
+
+def _carried(run: Run) -> dict:
+    """``helper -> [(pickup, release, module)]`` from the ``pickup`` and ``release`` events (a pickup not
+    released: until the run's end, ``release`` None)."""
+    known = {str(m): m for m in run.ids}
+    out: dict = {}
+    for e in run.events:
+        if e["kind"] not in ("pickup", "release") or e["module"] is None:
+            continue
+        words = e["message"].split()
+        module = known.get(words[-1], words[-1]) if words else None
+        spans = out.setdefault(e["module"], [])
+        if e["kind"] == "pickup":
+            spans.append([e["t"], None, module])
+        elif spans and spans[-1][1] is None:
+            spans[-1][1] = e["t"]
+    return {h: [tuple(s) for s in spans] for h, spans in out.items()}
+
+
 def _row_label(module, actions: list) -> str:
     a = actions[-1]
     text = str(module) if a["to"] is None else f"{module} \u2192 {a['to']}"
@@ -296,6 +434,11 @@ def _timeline(run: Run) -> Figure:
     rows: dict = {}
     for a in sorted(actions, key=lambda a: (a["start"] is None, a["start"] or 0.0, id_key(a["module"]))):
         rows.setdefault(a["module"], []).append(a)
+    joins, carried = _join_legs(run), _carried(run)
+    helpers = sorted(set(carried) | {h for h in joins if h in run.helpers}
+                     | {a["helper"] for a in actions if a["helper"] is not None}, key=id_key)
+    for h in helpers:
+        rows.setdefault(h, [])
     run_end = _run_end(run, actions)
     span = max(run_end - min((a["start"] for a in actions if a["start"] is not None), default=0.0), 1e-6)
     waiting = sum(a["start"] is None for a in actions)
@@ -304,6 +447,17 @@ def _timeline(run: Run) -> Figure:
     fig = Figure(figsize=(10, max(3.2, height)), layout="constrained")
     ax = fig.add_subplot()
     for row, (module, row_actions) in enumerate(rows.items()):
+        if module in joins:
+            s, e = joins[module]
+            ax.broken_barh([(s, max(e - s, span * 0.004))], (row - 0.38, 0.76), facecolors=_JOIN_COLOR,
+                           edgecolor="none", gid="join")
+        for s, e, m in carried.get(module, []):
+            end = run_end if e is None else e
+            ax.broken_barh([(s, max(end - s, span * 0.004))], (row - 0.3, 0.6), facecolors=_CARRY_COLOR,
+                           edgecolor="none", gid="carry")
+            if label:
+                ax.annotate(str(m), (s + (end - s) / 2, row), ha="center", va="center", fontsize=FONT_SIZE - 1,
+                            color="white")
         for a in row_actions:
             if a["start"] is None:
                 if label:
@@ -321,10 +475,13 @@ def _timeline(run: Run) -> Figure:
                             fontsize=FONT_SIZE - 1, color=FAIL_COLOR if a["outcome"] == "failed" else "0.25")
     ax.set_ylim(len(rows) - 0.5, -0.5)
     if label:
-        ax.set_yticks(range(len(rows)), [_row_label(m, acts) for m, acts in rows.items()], fontsize=FONT_SIZE)
+        ax.set_yticks(range(len(rows)), [_row_label(m, acts) if acts else f"helper {m}" for m, acts in rows.items()],
+                      fontsize=FONT_SIZE)
     else:
         ax.set_yticks([])
-    ax.set_ylabel("module" if label else f"{len(rows)} modules")
+    modules = len(rows) - len(helpers)
+    ax.set_ylabel("module" if label else counted(modules, "module")
+                  + (f", then {counted(len(helpers), 'helper')}" if helpers else ""))
     ax.set_xlabel("time (s)")
     ax.grid(True, axis="x", lw=0.4, alpha=0.5)
     ax.set_axisbelow(True)
@@ -334,9 +491,13 @@ def _timeline(run: Run) -> Figure:
                Patch(color=FAIL_COLOR, label="failed")][: 3 if any(a["outcome"] == "failed" for a in actions) else 2]
     if any(a["outcome"] not in ("docked", "failed") and a["start"] is not None for a in actions):
         handles.append(Patch(color=_OPEN_COLOR, label="unfinished"))
+    if joins:
+        handles.insert(0, Patch(color=_JOIN_COLOR, label="join the grid (first leg)"))
+    if any(carried.values()):
+        handles.append(Patch(color=_CARRY_COLOR, label="helper: pickup \u2192 release"))
     if waiting == len(actions):  # nothing started: the run's span, from 0
         ax.set_xlim(0.0, max(run_end, 1.0))
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=FONT_SIZE, frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=FONT_SIZE, frameon=False)
     failed = sum(a["outcome"] == "failed" for a in actions)
     later = f", {waiting} not started" if waiting else ""
     ax.set_title(_title(f"Assembly timeline ({counted(len(actions), 'action')}, {failed} failed{later})", run))
@@ -376,6 +537,21 @@ def save_png(fig: Figure, out_path) -> None:
         raise
 
 
+def draw_run(run: Run, kind: str) -> Figure:
+    """The figure of one kind of a run (see the module docstring), not written anywhere.
+
+    Raises
+    ------
+    InputError
+        For an unknown kind, or when the log lacks what the kind draws.
+    """
+    draw = _DRAW.get(kind)
+    if draw is None:
+        raise InputError(f"unknown plot kind {kind!r}", field="--kind", expected=", ".join(KINDS))
+    with matplotlib.rc_context({"font.size": FONT_SIZE + 1, "axes.titlesize": FONT_SIZE + 2}):
+        return draw(run)
+
+
 def plot_run(run: Run, kind: str, out_path) -> None:
     """Draw one figure of a run and write it to ``out_path``.
 
@@ -393,9 +569,6 @@ def plot_run(run: Run, kind: str, out_path) -> None:
     InputError
         For an unknown kind or image format, or when the log lacks what the kind draws.
     """
-    draw = _DRAW.get(kind)
-    if draw is None:
-        raise InputError(f"unknown plot kind {kind!r}", field="--kind", expected=", ".join(KINDS))
+    fig = draw_run(run, kind)
     with matplotlib.rc_context({"font.size": FONT_SIZE + 1, "axes.titlesize": FONT_SIZE + 2}):
-        fig = draw(run)
         save_png(fig, out_path)

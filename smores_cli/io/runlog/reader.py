@@ -35,7 +35,15 @@ from mcap.stream_reader import get_chunk_data_stream
 from smores_cli.core import InputError, id_key
 
 from ..files import DEFAULT_MODULE_WIDTH
-from .records import _INT_TEXT, _MAGIC, _MODULE_TOPIC, EVENTS_TOPIC, RUN_METADATA, SMORES_EVENTS_TOPIC
+from .records import (
+    _INT_TEXT,
+    _MAGIC,
+    _MODULE_TOPIC,
+    ALIGNMENT_PHASES,
+    EVENTS_TOPIC,
+    RUN_METADATA,
+    SMORES_EVENTS_TOPIC,
+)
 
 __all__ = ["Run", "read_run"]
 
@@ -71,6 +79,11 @@ class Run:
     alignment_axis : mapping
         ``id -> "x" | "y"``: the controlled offset of each module's alignment
         (its latest sample's axis).
+    alignment_phase : mapping
+        ``id -> ndarray (n,)`` of str, one per row of ``alignment``:
+        ``"adjust"`` (pose adjustment, Sec. 5.3.2) or ``"approach"`` (Sec.
+        5.3.3); ``"adjust"`` for samples of logs written before the phase
+        was stored.
     events : sequence of dict
         ``{t, level, kind, module, message}`` in time order; ``module`` is None
         for run-wide events, ``message`` the detail without kind and module.
@@ -100,6 +113,7 @@ class Run:
     attachments: dict
     metadata: dict
     topics: dict
+    alignment_phase: Mapping = field(default_factory=dict)
     ids: tuple = ()
     helpers: frozenset = field(default_factory=frozenset)
     module_width: float = DEFAULT_MODULE_WIDTH
@@ -205,12 +219,17 @@ def _decode_command(doc) -> tuple:
     return float(doc["v"]), float(doc["omega"]), float(doc["left"]), float(doc["right"])
 
 
+_PHASE_CODE = {phase: float(i) for i, phase in enumerate(ALIGNMENT_PHASES)}
+
+
 def _decode_alignment(doc) -> tuple:
-    return float(doc["x"]), float(doc["y"]), float(doc["theta"]), str(doc["axis"])
+    """x', y', theta', the phase's code (its index in ALIGNMENT_PHASES) and the axis."""
+    return (float(doc["x"]), float(doc["y"]), float(doc["theta"]), _PHASE_CODE[doc.get("phase", "adjust")],
+            str(doc["axis"]))
 
 
 _DECODERS = {"pose": _decode_pose, "cmd": _decode_command, "alignment": _decode_alignment}
-_WIDTHS = {"pose": 5, "cmd": 5, "alignment": 4}  # rows as collected: a pose's t, x, y, qz, qw
+_WIDTHS = {"pose": 5, "cmd": 5, "alignment": 5}  # rows as collected: a pose's t, x, y, qz, qw
 _EVENT_LINE = re.compile(r"(?P<kind>[A-Za-z0-9_.\-]+): (?:module (?P<module>\S+)(?: |$))?(?P<rest>.*)", re.DOTALL)
 
 
@@ -241,7 +260,7 @@ def _decode_event(doc, t: float, ids: _Ids) -> dict:
 _FIELDS = {"pose": "poses", "cmd": "commands", "alignment": "alignment"}
 """The :class:`Run` field of each kind of module message."""
 _KIND_OF = {"poses": "pose", "commands": "cmd", "alignment": "alignment", "alignment_axis": "alignment",
-            "events": "events"}
+            "alignment_phase": "alignment", "events": "events"}
 """The kind of message each lazily read :class:`Run` field is made of."""
 
 
@@ -287,8 +306,8 @@ class _Collector:
         except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
             raise self._malformed(topic, t, exc) from None
         if what == "alignment":
-            self.axis[module] = values[3]
-            values = values[:3]
+            self.axis[module] = values[4]
+            values = values[:4]
         rows.append(t)
         rows.extend(values)
 
@@ -312,7 +331,10 @@ class _Collector:
     def results(self) -> dict:
         """The :class:`Run` fields of the kinds read."""
         out = {_FIELDS[what]: self._arrays(what) for what in self.rows}
-        if "alignment" in self.rows:
+        if "alignment" in self.rows:  # t, x', y', theta', phase code -> the samples and their phases
+            rows = out["alignment"]
+            out["alignment"] = {m: a[:, :4] for m, a in rows.items()}
+            out["alignment_phase"] = {m: np.asarray(ALIGNMENT_PHASES)[a[:, 4].astype(int)] for m, a in rows.items()}
             out["alignment_axis"] = dict(self.axis)
         if "events" in self.kinds:  # the structured events when the log has them, else the lines
             events = self.events.get(SMORES_EVENTS_TOPIC) or self.events.get(EVENTS_TOPIC) or []
@@ -516,7 +538,8 @@ def read_run(path) -> Run:
             source.read(KINDS, reader)
     seen = {ids(m[1]) for m in map(_MODULE_TOPIC.fullmatch, source.topics) if m is not None}
     order = list(ids.order) + sorted((m for m in seen if m not in ids.known.values()), key=id_key)
-    lazy = {key: _LazyMapping(source, key) for key in ("poses", "commands", "alignment", "alignment_axis")}
+    lazy = {key: _LazyMapping(source, key)
+            for key in ("poses", "commands", "alignment", "alignment_axis", "alignment_phase")}
     stats = summary.statistics if summary is not None else None
     end = (stats.message_end_time - source.start_ns) / 1e9 if stats is not None and stats.message_count else None
     return Run(**lazy, events=_LazySequence(source, "events"), attachments=attachments, metadata=metadata,

@@ -38,7 +38,10 @@ Topics
 ``/modules/<id>/cmd``
     ``smores.ModuleCommand`` (``schemas/smores.ModuleCommand.schema.json``).
 ``/modules/<id>/alignment``
-    ``smores.Alignment`` (``schemas/smores.Alignment.schema.json``), every sample.
+    ``smores.Alignment`` (``schemas/smores.Alignment.schema.json``), every
+    sample at the control rate (40 Hz) while the module (or a helper, to the
+    module it lifts) docks: its ``phase`` is ``adjust`` during pose adjustment
+    and ``approach`` from the approach until the connection is confirmed.
 
 What is not re-logged
 ---------------------
@@ -79,6 +82,7 @@ import numpy as np
 from ..schemas import schema as smores_schema
 
 __all__ = [
+    "ALIGNMENT_PHASES",
     "EVENTS_TOPIC",
     "FOXGLOVE_SCHEMAS",
     "KEEPALIVE",
@@ -107,6 +111,10 @@ KEEPALIVE = 1.0
 """Seconds after which an unchanged pose, transform, scene entity or command is written again."""
 RESOLUTION = 1e-6
 """Resolution of logged poses (m, rad) and commands (m/s, rad/s): smaller changes are not changes."""
+
+ALIGNMENT_PHASES = ("adjust", "approach")
+"""The ``phase`` of an alignment sample: pose adjustment (Sec. 5.3.2, Fig. 12a), then the approach (Fig. 12b).
+A sample without one (logs written before it was stored) is ``"adjust"``."""
 
 WORLD = "world"
 _NS = 1_000_000_000

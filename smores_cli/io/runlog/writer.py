@@ -30,6 +30,7 @@ from .records import (
     _LABEL_COLOR,
     _NS,
     _QUATERNION_DIGITS,
+    ALIGNMENT_PHASES,
     EVENTS_TOPIC,
     KEEPALIVE,
     PROFILE,
@@ -472,8 +473,9 @@ class RunLog:
         for at, row in signal.due(ns, values, self._keep):
             self._write(signal.name, "smores.ModuleCommand", at, self._command_bytes(at, row))
 
-    def alignment(self, t: float, module, x: float, y: float, theta: float, axis: str) -> None:
-        """Log a pose-adjustment sample on ``/modules/<id>/alignment`` (``smores.Alignment``; every sample).
+    def alignment(self, t: float, module, x: float, y: float, theta: float, axis: str,
+                  phase: str = "adjust") -> None:
+        """Log a docking sample on ``/modules/<id>/alignment`` (``smores.Alignment``; every sample).
 
         Parameters
         ----------
@@ -488,15 +490,22 @@ class RunLog:
         axis : {"y", "x"}
             ``"y"`` when docking a TOP/BOTTOM face (y' and theta' are controlled),
             ``"x"`` for LEFT/RIGHT (x' and theta').
+        phase : {"adjust", "approach"}, optional
+            ``"adjust"``: pose adjustment (Sec. 5.3.2, Eq. 6; Fig. 12a);
+            ``"approach"``: the straight approach until the connection is
+            confirmed (Sec. 5.3.3; Fig. 12b).
         """
         self._check_open()
         if axis not in ("x", "y"):
             raise ValueError(f"alignment axis {axis!r} is not 'x' or 'y'")
+        if phase not in ALIGNMENT_PHASES:
+            raise ValueError(f"alignment phase {phase!r} is not one of {', '.join(ALIGNMENT_PHASES)}")
         topic, _ = self._module_topic(module, "alignment")
         x, y, theta = _floats(topic, ("x", "y", "theta"), x, y, theta)
         ns = _time(t)
         self._write(topic, "smores.Alignment", ns,
-                    {"timestamp": _stamp(self.start_ns + ns), "x": x, "y": y, "theta": theta, "axis": axis})
+                    {"timestamp": _stamp(self.start_ns + ns), "x": x, "y": y, "theta": theta, "axis": axis,
+                     "phase": phase})
 
     def event(self, t: float, kind: str, message: str, module=None, level: int = 2) -> None:
         """Log an event: its line on ``/events`` (``foxglove.Log``), its fields on ``/smores/events`` (``smores.Event``).
