@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from smores_cli.core.errors import InputError
@@ -135,3 +136,72 @@ def test_modules_dock_to_the_structure_where_it_is_measured(routed, name):
         want = (x0 + t[0] + c * (x - x0) - s * (y - y0), y0 + t[1] + s * (x - x0) + c * (y - y0))
         assert math.dist(truth[m][:2], want) < 0.004, m
         assert abs(math.remainder(truth[m][2] - th - dth, 2 * math.pi)) < 0.03, m
+
+
+def ideal_run_log(name: str, path):
+    """Plan the example ``name``, run it on the ideal fleet through :func:`run_session` with a log at ``path``
+    (plan.json and report.json attached); its plan and report."""
+    from smores_cli.execution import run_session
+    from smores_cli.io.documents import plan_document
+
+    p = plan(*load_task(name), routes=True)
+    report = run_session(p, plan_document(p), _fleet(p), world="ideal", log_path=path)
+    assert report["success"], report["message"]
+    return p, report
+
+
+@pytest.fixture(scope="module")
+def rc_car_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rc") / "run.mcap"
+    p, report = ideal_run_log("rc-car", path)
+    from smores_cli.io.runlog import read_run
+
+    return p, report, read_run(path)
+
+
+def _stretches(t, phase, which):
+    """Runs of consecutive samples of phase ``which``: lists of their times."""
+    out, last = [], None
+    for ti, ph in zip(t, phase):
+        if ph != which:
+            last = None
+            continue
+        if last is None or ti - last > 0.5:
+            out.append([])
+        out[-1].append(ti)
+        last = ti
+    return out
+
+
+def test_alignment_is_logged_at_the_control_rate_through_adjustment_and_approach(rc_car_log):
+    """Every control tick (1/40 s) of every pose adjustment and approach has a sample: the adjustment from
+    its first tick to the ``aligned`` event, the approach from the next tick to the tick before ``docked``
+    (a helper's: to the tick before its ``pickup``)."""
+    from smores_cli.execution.executive import CONTROL_HZ
+
+    _, report, run = rc_car_log
+    dt = 1.0 / CONTROL_HZ
+    events = {(e["kind"], e["module"]): [] for e in run.events}
+    for e in run.events:
+        events[(e["kind"], e["module"])].append(e["t"])
+    helper = "H"
+    assert set(run.alignment) == {a["module"] for a in report["actions"]} | {helper}
+    for m, a in run.alignment.items():
+        t, phase = a[:, 0], run.alignment_phase[m]
+        assert len(phase) == len(t) and set(phase) == {"adjust", "approach"}
+        adjust, approach = _stretches(t, phase, "adjust"), _stretches(t, phase, "approach")
+        for part in adjust + approach:
+            assert np.allclose(np.diff(part), dt, atol=1e-6), (m, part[:3])  # 40 Hz, no tick missed
+        aligned = events[("aligned", m)]
+        assert [s[-1] for s in adjust] == pytest.approx(aligned, abs=1e-6)  # each adjustment ends aligned
+        for s, end in zip(adjust, aligned):
+            assert len(s) == round((end - s[0]) * CONTROL_HZ) + 1  # count = duration x 40 Hz + 1
+        ends = events[("pickup", m)] if m == helper else events[("docked", m)]
+        assert len(approach) == len(ends)
+        for s, end in zip(approach, ends):
+            assert end - dt - 1e-6 <= s[-1] <= end + 1e-6  # until the connection is there
+            assert len(s) == round((s[-1] - s[0]) * CONTROL_HZ) + 1
+        # the approach brings the module onto its goal: the offset along the approach ends within 4 mm
+        last = a[phase == "approach"][-1]
+        assert abs(last[1]) < 0.004 and abs(last[2]) < 0.004 and abs(last[3]) < 0.03, m
+

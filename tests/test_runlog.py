@@ -720,3 +720,14 @@ def test_damaged_mcap_never_leaks_an_mcap_exception(synthetic, tmp_path):
             list(run.events)
         except InputError as exc:
             assert exc.file == str(path)
+
+
+def test_old_alignment_samples_without_a_phase_read_as_adjustment(tmp_path):
+    path = tmp_path / "old.mcap"
+    with RunLog(path, [1]) as log:
+        log._write("/modules/1/alignment", "smores.Alignment", 0,  # as written before the phase was stored
+                   {"timestamp": {"sec": 0, "nsec": 0}, "x": 0.1, "y": 0.0, "theta": 0.0, "axis": "y"})
+        log.alignment(0.025, 1, 0.09, 0.0, 0.0, "y", phase="approach")
+    run = read_run(path)
+    assert list(run.alignment_phase[1]) == ["adjust", "approach"]
+    assert run.alignment[1].shape == (2, 4)
