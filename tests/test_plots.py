@@ -262,5 +262,5 @@ def test_paths_of_100_modules_label_every_target_and_start(hundred):
     moved = {str(e) for e, r in p.choreography.routes.items() if math.dist(r[0, 1:3], r[-1, 1:3]) > 0.04}
     assert starts == moved and len(moved) >= 100
     assert len(fig.axes) == 2 and "docked" in fig.axes[1].get_ylabel()  # the colour bar: docking time
-    assert len(ax.get_legend().get_texts()) <= 5  # the legend does not grow with the modules
+    assert len(ax.get_legend().get_texts()) <= 6  # the legend does not grow with the modules
     assert "100 modules, 2 helpers" in ax.get_title()

@@ -6,20 +6,35 @@ atomically (temporary file + rename).  The kinds follow the paper's figures
 (Liu, Lin, Kim, Yim 2022):
 
 ``paths``
-    Fig. 9/14/17: every module's x-y path; start circle, end footprint
-    (a square of the module width turned to the final heading, with a tick
-    towards the TOP face); helpers dashed.
+    Fig. 9/14/17: every module's x-y path; start circle with the id beside
+    it, end footprint (a square of the module width turned to the final
+    heading, with a tick towards the TOP face) with the id in it; coloured
+    by docking time (``report.json``, else the plan's schedule) with a colour
+    bar; helpers dashed grey.  Every module is labelled, the font shrinking
+    beyond :data:`LABEL_LIMIT` modules; the legend has four entries whatever
+    the count.
 ``alignment``
-    Fig. 12: the controlled offset (y' for TOP/BOTTOM docking, x' for
-    LEFT/RIGHT) and theta' against time during pose adjustment, time counted
-    from the start of each adjustment (a retry starts again at 0) so the
-    modules' adjustments, minutes apart in the run, overlay.
+    Fig. 12: x', y' and theta' (three rows: the offsets apart) of each
+    module in its goal frame against time, in two columns: (a) pose
+    adjustment (Sec. 5.3.2, Eq. 6; Fig. 12a) and (b) the approach until the
+    connection is confirmed (Sec. 5.3.3; Fig. 12b), time counted from the
+    start of each (a retry starts again at 0) so the modules' dockings,
+    minutes apart in the run, overlay.  The samples are the control loop's
+    (40 Hz).  A helper's alignment to the module it lifts is drawn dashed
+    grey and named in the legend; the title counts modules and helpers
+    apart.
 ``timeline``
     A Gantt chart of the assembly actions from the ``report.json``
-    attachment (or, without one, from the events, ``/smores/events``): travel
-    (start -> aligned), approach and dock (aligned -> docked), failures red.
+    attachment (or, without one, from the events, ``/smores/events``): the
+    join (each module's first leg onto the routing grid, Sec. 5.3.1, from
+    the ``plan.json`` routes), travel (start -> aligned), approach and dock
+    (aligned -> docked), failures red; then a row per helper with its
+    pickup -> release spans (the ``pickup`` and ``release`` events), each
+    marked with the module carried.
 
-With more than :data:`LABEL_LIMIT` modules, per-module labels are left out.
+With more than :data:`LABEL_LIMIT` modules the alignment legend and the
+timeline's row labels are left out (the alignment colours then follow the
+docking time, with a colour bar).
 """
 
 from __future__ import annotations
@@ -185,6 +200,8 @@ def _paths(run: Run) -> Figure:
                Line2D([], [], ls="", marker="s", mfc="0.6", mec="black", ms=8, label="end footprint (id in it)")]
     if any(m in run.helpers for m in ids):
         handles.insert(1, Line2D([], [], color=_HELPER_COLOR, ls="--", lw=1.3, label="helper path"))
+    if mappable is not None and any(m not in times for m in modules):
+        handles.append(Patch(color=_OPEN_COLOR, label="not docked in the run (root, in place)"))
     ax.legend(handles=handles, loc="best", fontsize=FONT_SIZE, framealpha=0.85)
     if mappable is not None:
         fig.colorbar(mappable, ax=ax, label=what, shrink=0.8, pad=0.01)
