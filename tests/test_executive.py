@@ -205,3 +205,37 @@ def test_alignment_is_logged_at_the_control_rate_through_adjustment_and_approach
         last = a[phase == "approach"][-1]
         assert abs(last[1]) < 0.004 and abs(last[2]) < 0.004 and abs(last[3]) < 0.03, m
 
+
+
+def test_a_pose_adjustment_that_takes_long_is_logged_whole_and_converges(tmp_path):
+    """Module 3 of Task 1 is pushed 5 mm sideways and turned 0.1 rad as its pose adjustment begins: Eq. 6 then
+    takes many control ticks, each one logged (40 Hz), y' and theta' brought inside the tolerance (3 mm, 0.02 rad)
+    as in the paper's Fig. 12a."""
+    from smores_cli.execution.executive import CONTROL_HZ
+    from smores_cli.io.runlog import RunLog, read_run
+
+    p = plan(*load_task("mobile-manipulator"), routes=True)
+    fleet = _fleet(p)
+
+    class Pushing(RunLog):
+        pushed = False
+
+        def alignment(self, t, module, x, y, theta, axis, phase="adjust"):
+            super().alignment(t, module, x, y, theta, axis, phase)
+            if module == 3 and phase == "adjust" and not self.pushed:
+                pose = fleet.pose[3]
+                pose[:] += (-0.005 * math.sin(pose[2]), 0.005 * math.cos(pose[2]), 0.1)
+                self.pushed = True
+
+    path = tmp_path / "run.mcap"
+    with Pushing(path, fleet.ids(), helpers=p.assignment.floor.helpers.ids) as log:
+        outcome = execute(p, fleet, log=log)
+    assert outcome.success, outcome.message
+    run = read_run(path)
+    a = run.alignment[3][run.alignment_phase[3] == "adjust"]
+    assert len(a) > CONTROL_HZ  # more than a second of adjustment, not 3 samples
+    assert np.allclose(np.diff(a[:, 0]), 1.0 / CONTROL_HZ, atol=1e-6)
+    assert abs(a[1, 2]) > 0.004 and abs(a[1, 3]) > 0.09  # pushed off ...
+    assert abs(a[-1, 2]) <= 0.003 and abs(a[-1, 3]) <= 0.02  # ... and brought back by Eq. 6
+    aligned = [e["t"] for e in run.events if e["kind"] == "aligned" and e["module"] == 3]
+    assert aligned == [pytest.approx(a[-1, 0], abs=1e-6)]
