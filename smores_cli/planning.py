@@ -4,7 +4,8 @@
 step is also a CLI subcommand so the pipeline can be run piecewise through
 files.  Routed plans are verified by the independent checker
 (:mod:`smores_cli.verify.checking`) before they are returned: a plan that collides
-is never produced.
+is never produced; so are deploy phases (:func:`deploy`, by
+:func:`smores_cli.verify.check_deployment`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from smores_cli.core import (
+    JOINT_SPEED,
+    SMORES_EP,
     Assignment,
     Floor,
     Kinematics,
@@ -22,11 +25,12 @@ from smores_cli.core import (
     Unfolding,
     assign,
     check_floor,
+    plan_deployment,
     sequence,
     validate,
 )
 
-__all__ = ["assemblable", "assign_checked", "plan", "route_plan", "sequence_plan"]
+__all__ = ["assemblable", "assign_checked", "deploy", "plan", "route_plan", "sequence_plan"]
 
 
 def assemblable(unfolding: Unfolding, kinematics: Kinematics = Kinematics()) -> tuple:
@@ -118,3 +122,46 @@ def plan(topology: Topology, floor: Floor, spanning_tree: bool = False, routes: 
     """
     sequenced = sequence_plan(assign_checked(validate(topology, spanning_tree), floor))
     return route_plan(sequenced, schedule, kinematics, progress) if routes else sequenced
+
+
+def deploy(unfolding: Unfolding, joint_speed: float = JOINT_SPEED, model=SMORES_EP, within: str = ""):
+    """The deploy phase of an assembled topology: from the flat posture to its working pose (``joints:``),
+    planned (:func:`smores_cli.core.plan_deployment`) and re-checked on other samples
+    (:func:`smores_cli.verify.check_deployment`).
+
+    Parameters
+    ----------
+    unfolding : Unfolding
+        The topology as assembled (rooted as in its plan), with its ``joints``.
+    joint_speed : float
+        rad/s.
+    model : ModuleModel
+    within : str
+        Where the topology sits in the input (``topology`` in a plan document), for error fields.
+
+    Returns
+    -------
+    (Deployment, DeployCheck)
+
+    Raises
+    ------
+    PlanningError
+        When the topology has no working pose, no motion exists (naming the joint, load or contact), or (a bug)
+        the motion fails the independent check.
+    """
+    from smores_cli.verify import check_deployment
+
+    field = f"{within}.joints" if within else "joints"
+    if not unfolding.topology.joints:
+        raise PlanningError("the topology has no working pose to deploy to", field=field, subject="topology",
+                            expected="joints: {module: {pan, tilt, left, right}} in the topology (docs/joints.md)")
+    try:
+        deployment = plan_deployment(unfolding, dict(unfolding.topology.joints), model, joint_speed)
+    except PlanningError as err:
+        raise PlanningError(err.message, field=field, expected=err.expected, subject="topology") from None
+    check = check_deployment(unfolding, deployment, model, joint_speed)
+    if not check.ok:
+        v = check.violations[0]
+        raise PlanningError(f"the planned deploy motion fails the independent check ({v.kind}): {v.message}",
+                            field=field, subject="topology")
+    return deployment, check

@@ -28,8 +28,8 @@ from smores_cli import __version__
 __all__ = ["COMMANDS", "SmoresGroup", "main"]
 
 COMMANDS = {
-    **dict.fromkeys(["assign", "check", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold",
-                     "validate"], "planning_commands"),
+    **dict.fromkeys(["assign", "check", "deploy", "plan", "reconfigure", "root", "route", "sequence", "summary",
+                     "unfold", "validate"], "planning_commands"),
     **dict.fromkeys(["emulate", "execute", "plot", "simulate"], "execution_commands"),
     **dict.fromkeys(["batch", "generate"], "experiment_commands"),
 }

@@ -1,5 +1,5 @@
 """The planning commands: ``validate``, ``root``, ``unfold``, ``assign``, ``sequence``, ``route``, ``plan``,
-``check``, ``summary`` and ``reconfigure`` (Sec. 4-5 and 6.4).
+``check``, ``summary``, ``reconfigure`` (Sec. 4-5 and 6.4) and ``deploy`` (issue 18).
 
 Each step of the pipeline reads the previous step's document (or the YAML
 inputs) and writes its own, so the steps pipe into one another; ``plan`` runs
@@ -12,11 +12,12 @@ import sys
 
 import click
 
-from smores_cli.core import SMORES_EP, InputError, Kinematics
+from smores_cli.core import JOINT_SPEED, SMORES_EP, InputError, Kinematics, overload_text
 from smores_cli.core import validate as validate_core
 from smores_cli.io import documents as docs
 from smores_cli.io import load_json, load_poses, load_topology, summary_text
 from smores_cli.planning import assemblable, assign_checked, route_plan, sequence_plan
+from smores_cli.planning import deploy as deploy_core
 from smores_cli.planning import plan as plan_core
 
 from .common import (
@@ -30,7 +31,8 @@ from .common import (
     warn_dropped,
 )
 
-__all__ = ["assign", "check", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold", "validate"]
+__all__ = ["assign", "check", "deploy", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold",
+           "validate"]
 
 
 @click.command()
@@ -58,7 +60,7 @@ def validate(topology, poses, spanning_tree, output):
     emit(doc, output)
     over = working.overloads() if working is not None else []
     if over:
-        shown = "; ".join(_overload_text(x) for x in over[:3])
+        shown = "; ".join(overload_text(x) for x in over[:3])
         more = f" ({len(over) - 3} more)" if len(over) > 3 else ""
         click.echo(f"smores: error: {topology}: joints: the working pose overloads {shown}{more} "
                    "(expected every load within its limit, docs/joints.md)", err=True)
@@ -89,18 +91,6 @@ def _working_pose(unfolding, topology):
 
 _SHOWN = 5
 """Collisions and floor contacts named on stderr at most; the document lists them all."""
-
-
-def _overload_text(load) -> str:
-    """One overload for the error line: what, the load, the limit."""
-    if hasattr(load, "dof"):
-        return (f"{load.dof.value} of module {load.module!r}: {load.torque:.2f} N m over its limit "
-                f"{load.limit:g} N m")
-    c = load.connection
-    what = f"connection {c.a!r}.{c.face_a.value}-{c.b!r}.{c.face_b.value}"
-    if load.bending / load.bending_limit >= load.pull / load.pull_limit:
-        return f"{what}: bending {load.bending:.2f} N m over the EP-Face's {load.bending_limit:g} N m"
-    return f"{what}: pull {load.pull:.1f} N over the EP-Face's {load.pull_limit:g} N"
 
 
 @click.command()
@@ -214,19 +204,47 @@ _CHECK_HINTS = {"speed": ("limit", "; other modules' limit: --max-speed"),
 """kind -> (what the message says, the option that states other hardware) for the first violation's line."""
 
 
+_JOINT_SPEED = click.option("--joint-speed", type=click.FloatRange(0.01, 10.0), default=JOINT_SPEED,
+                            show_default=True, help="Fastest any joint turns in the deploy phase, rad/s.")
+
+
 @click.command()
 @click.argument("topology", type=input_path)
 @click.argument("poses", type=input_path)
 @spanning_option
 @routing_options
+@click.option("--deploy", "with_deploy", is_flag=True,
+              help="Also plan the deploy phase to the topology's working pose (joints:), as smores deploy does, "
+                   "under the plan's deploy key.")
+@_JOINT_SPEED
 @output_option
-def plan(topology, poses, spanning_tree, routing, output):
+def plan(topology, poses, spanning_tree, routing, with_deploy, joint_speed, output):
     """Plan a self-assembly: validate, root, unfold, assign, sequence, route -> smores.plan/1."""
     top, tsrc = load_topology(topology)
     floor, psrc = load_poses(poses)
-    result = call_core(plan_core, top, floor, spanning_tree, sources={"topology": tsrc, "poses": psrc}, **routing)
-    warn_dropped(result.assignment.unfolding.topology)
-    emit(docs.plan_document(result), output)
+    sources = {"topology": tsrc, "poses": psrc}
+    result = call_core(plan_core, top, floor, spanning_tree, sources=sources, **routing)
+    unfolding = result.assignment.unfolding
+    warn_dropped(unfolding.topology)
+    doc = docs.plan_document(result)
+    if with_deploy:
+        deployment, check = call_core(deploy_core, unfolding, joint_speed, sources=sources)
+        doc["deploy"] = docs.deploy_document(deployment, unfolding.topology.name, check)
+    emit(doc, output)
+
+
+@click.command()
+@click.argument("plan_file", metavar="PLAN", type=input_path)
+@_JOINT_SPEED
+@output_option
+def deploy(plan_file, joint_speed, output):
+    """Plan the deploy phase of an assembly plan: the joint motions from the flat structure to the topology's
+    working pose (joints:), each instant statically stable, collision-free and within every torque and force
+    limit (docs/joints.md) -> smores.deploy/1.  PLAN is a smores.plan/1 file or -."""
+    doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
+    unfolding = call_core(docs.read_unfolding, doc, sources={"topology": src})
+    deployment, check = call_core(deploy_core, unfolding, joint_speed, within="topology", sources={"topology": src})
+    emit(docs.deploy_document(deployment, unfolding.topology.name, check), output)
 
 
 @click.command()

@@ -19,6 +19,8 @@
 ``dofs``, ``posture``, ``statics``
     The module's four DOFs, mass and limits (Sec. 3); forward kinematics of a topology in 3D; a posture's
     collisions, floor contacts, stability and static loads (issue 18's working pose).
+``deployment``
+    The deploy phase: joint trajectories from the flat assembly to the working pose (issue 18).
 """
 
 from smores_cli._exports import lazy_exports
@@ -45,8 +47,11 @@ _NAMES = {
                      "face_transform", "joint_axis", "mate_transform"], "dofs"),
     **dict.fromkeys(["Posture", "forward_kinematics", "joint_angles"], "posture"),
     **dict.fromkeys(["WorkingPose", "working_pose", "static_loads", "self_collisions", "box_penetration",
-                     "ground_reactions", "support_margin", "settle", "floor_contacts", "below_floor", "clamp_at",
-                     "JointLoad", "ConnectionLoad", "Collision"], "statics"),
+                     "ground_reactions", "support_margin", "settle", "housings", "floor_contacts", "below_floor", "clamp_at",
+                     "JointLoad", "ConnectionLoad", "Collision", "load_ratio", "overload_text",
+                     "COLLISION_TOLERANCE", "CONTACT_TOLERANCE"], "statics"),
+    **dict.fromkeys(["Deployment", "JOINT_SPEED", "STEP", "angles_at", "moving_joints", "plan_deployment",
+                     "posture_problem", "stagings"], "deployment"),
 }
 __all__ = sorted(_NAMES)
 __getattr__, __dir__ = lazy_exports(__name__, _NAMES)

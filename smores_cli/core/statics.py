@@ -41,6 +41,18 @@ not stable the contact forces are the unconstrained least-squares ones (some
 pull on the floor), and where even those cannot balance it (contacts along a
 line or at a point) the root holds the rest, so the loads are those of a
 structure held where it stands: indicative only.
+
+*Round housings* (``round_housings=True``, for the motion of ``smores deploy``,
+:mod:`smores_cli.core.deployment`).  The module's LEFT and RIGHT faces are its
+wheels (Sec. 3), about w across, and its housing is rounded about their axle:
+a module that turns its body on its TILT, LEFT or RIGHT axle rolls on its
+wheels rather than driving a corner into the floor or into a neighbour.  A
+box cannot show it; :func:`housings` turns every module's box about its own
+axle (through its centre, so the centre of mass does not move) by the least
+angle that squares it with gravity, and the floor, contacts and collisions are
+those of these boxes.  Loads and joint axes stay those of the true posture.
+In poses whose modules are squared (every TILT a multiple of 90 deg) the two
+models agree.
 """
 
 from __future__ import annotations
@@ -69,6 +81,9 @@ __all__ = [
     "clamp_at",
     "floor_contacts",
     "ground_reactions",
+    "housings",
+    "load_ratio",
+    "overload_text",
     "self_collisions",
     "settle",
     "static_loads",
@@ -173,13 +188,27 @@ class WorkingPose:
     def overloads(self) -> list:
         """Every joint and connection load over its limit, worst (load / limit) first."""
         over = [x for x in (*self.joint_loads, *self.connection_loads) if x.overloaded]
-        return sorted(over, key=lambda x: -_ratio(x))
+        return sorted(over, key=lambda x: -load_ratio(x))
 
 
-def _ratio(load) -> float:
+def load_ratio(load) -> float:
+    """A load over its limit: torque / limit for a joint, the larger of pull and bending over theirs for a
+    connection."""
     if isinstance(load, JointLoad):
         return load.torque / load.limit
     return max(load.pull / load.pull_limit, load.bending / load.bending_limit)
+
+
+def overload_text(load) -> str:
+    """A load for a message: which joint or connection, the load and its limit."""
+    if isinstance(load, JointLoad):
+        return (f"{load.dof.value} of module {load.module!r}: {load.torque:.2f} N m over its limit "
+                f"{load.limit:g} N m")
+    c = load.connection
+    what = f"connection {c.a!r}.{c.face_a.value}-{c.b!r}.{c.face_b.value}"
+    if load.bending / load.bending_limit >= load.pull / load.pull_limit:
+        return f"{what}: bending {load.bending:.2f} N m over the EP-Face's {load.bending_limit:g} N m"
+    return f"{what}: pull {load.pull:.1f} N over the EP-Face's {load.pull_limit:g} N"
 
 
 def box_corners(frames: np.ndarray, width: float) -> np.ndarray:
@@ -244,6 +273,36 @@ def self_collisions(posture: Posture, tolerance: float = COLLISION_TOLERANCE) ->
             a, b = sorted((ids[i], ids[j]), key=id_key)
             out.append(Collision(a, b, float(d)))
     return sorted(out, key=lambda c: (id_key(c.a), id_key(c.b)))
+
+
+def housings(posture: Posture) -> Posture:
+    """The posture with every module's box turned about its own wheel axle (body y, through its centre) by the
+    least angle that squares it with gravity (module docstring, *round housings*); centres do not move.
+
+    The reference in the plane normal to the axle is the floor's normal projected on it (the world x axis when
+    the axle is within about 6 deg of vertical); the box turns by the angle between its x axis and the
+    reference, reduced to [-pi/4, pi/4) (a cube turned a quarter turn about an axis is the same cube).
+    """
+    frames = posture.frames.copy()
+    rot = frames[:, :3, :3]
+    axle = rot[:, :, 1]
+    ref = np.tile(np.array([0.0, 0.0, 1.0]), (len(frames), 1))
+    ref = ref - (ref * axle).sum(axis=1)[:, None] * axle
+    steep = np.linalg.norm(ref, axis=1) < 0.1
+    if steep.any():
+        x = np.tile(np.array([1.0, 0.0, 0.0]), (int(steep.sum()), 1))
+        ref[steep] = x - (x * axle[steep]).sum(axis=1)[:, None] * axle[steep]
+    ref /= np.linalg.norm(ref, axis=1)[:, None]
+    bx = rot[:, :, 0]
+    phi = np.arctan2((np.cross(ref, bx) * axle).sum(axis=1), (ref * bx).sum(axis=1))
+    phi = (phi + math.pi / 4) % (math.pi / 2) - math.pi / 4
+    c, s = np.cos(-phi), np.sin(-phi)
+    k = np.zeros((len(frames), 3, 3))  # the cross-product matrix of each axle: Rodrigues' rotation about it
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axle[:, 2], axle[:, 1], -axle[:, 0]
+    k = k - k.transpose(0, 2, 1)
+    turn = np.eye(3) + s[:, None, None] * k + (1 - c)[:, None, None] * (k @ k)
+    frames[:, :3, :3] = turn @ rot
+    return Posture(posture.unfolding, posture.angles, posture.ids, frames, posture.model)
 
 
 def settle(posture: Posture) -> tuple[Posture, float]:
@@ -421,7 +480,7 @@ def static_loads(posture: Posture, supports: Mapping) -> tuple[tuple, tuple]:
     return tuple(joints), tuple(connections)
 
 
-def working_pose(unfolding, angles: Mapping | None = None, model=None) -> WorkingPose:
+def working_pose(unfolding, angles: Mapping | None = None, model=None, round_housings: bool = False) -> WorkingPose:
     """Place a posture on the floor and find its collisions, contacts, stability and loads (module docstring).
 
     Parameters
@@ -432,15 +491,19 @@ def working_pose(unfolding, angles: Mapping | None = None, model=None) -> Workin
         ``module -> JointAngles``; default: the topology's ``joints``.
     model : ModuleModel, optional
         Default: :data:`~smores_cli.core.dofs.SMORES_EP`.
+    round_housings : bool
+        Floor, contacts and collisions of the :func:`housings` (the deploy motion's model) instead of the boxes.
 
     Returns
     -------
     WorkingPose
     """
     kwargs = {} if model is None else {"model": model}
-    posture, lift = settle(forward_kinematics(unfolding, angles, **kwargs))
+    posture = forward_kinematics(unfolding, angles, **kwargs)
+    shape, lift = settle(housings(posture) if round_housings else posture)
+    posture = posture.shifted(lift) if round_housings else shape
     model = posture.model
-    contacts = floor_contacts(posture)
+    contacts = floor_contacts(shape)
     owners = [m for m, pts in contacts.items() for _ in pts]
     points = np.vstack(list(contacts.values()))
     com = posture.centres.mean(axis=0)
@@ -460,5 +523,5 @@ def working_pose(unfolding, angles: Mapping | None = None, model=None) -> Workin
         sf, sm = supports.get(root, (np.zeros(3), np.zeros(3)))
         supports[root] = (sf + rest_f, sm + rest_m)
     joint_loads, connection_loads = static_loads(posture, supports)
-    return WorkingPose(posture, lift, tuple(self_collisions(posture)), tuple(sorted(contacts, key=id_key)), com,
+    return WorkingPose(posture, lift, tuple(self_collisions(shape)), tuple(sorted(contacts, key=id_key)), com,
                        margin, polygon, reactions, joint_loads, connection_loads)

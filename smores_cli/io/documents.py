@@ -4,7 +4,11 @@ Formats (schemas under ``schemas/``):
 
 * ``smores.unfolded/1`` - topology, root tau, CN table, depths, unfolded poses;
 * ``smores.assigned/1`` - plus the floor, m_tau, f: V -> M, its cost, targets;
-* ``smores.plan/1``     - plus the groups of Algorithm 2.
+* ``smores.plan/1``     - plus the groups of Algorithm 2 (and, with ``--deploy``, the deploy phase);
+* ``smores.deploy/1``   - joint trajectories from the flat assembly to the working pose (issue 18).
+
+A topology's working pose (``joints:``) travels in ``topology.joints`` of
+every document, so a plan can be deployed without its YAML.
 
 Ids keep their YAML type as values; object keys are strings and are mapped
 back to typed ids through the typed id lists each document carries
@@ -20,10 +24,13 @@ from smores_cli.core import (
     Assignment,
     Choreography,
     Connection,
+    Deployment,
+    Dof,
     Face,
     Floor,
     Group,
     InputError,
+    JointAngles,
     Kinematics,
     Plan,
     Poses,
@@ -37,13 +44,16 @@ from smores_cli.core import (
 
 __all__ = [
     "ASSIGNED",
+    "DEPLOY",
     "PLAN",
     "REPORT",
     "UNFOLDED",
     "assigned_document",
     "check_document",
+    "deploy_document",
     "plan_document",
     "read_assignment",
+    "read_deployment",
     "read_initial_connections",
     "read_plan",
     "read_unfolding",
@@ -57,6 +67,7 @@ __all__ = [
 
 UNFOLDED, ASSIGNED, PLAN = "smores.unfolded/1", "smores.assigned/1", "smores.plan/1"
 REPORT = "smores.report/1"
+DEPLOY = "smores.deploy/1"
 
 
 def _pose(row) -> dict:
@@ -78,10 +89,16 @@ def _connection(c: Connection) -> dict:
     return out
 
 
+def _angles(a: JointAngles) -> dict:
+    return {d.key: float(a.of(d)) for d in (Dof.PAN, Dof.TILT, Dof.LEFT, Dof.RIGHT)}
+
+
 def _topology(t: Topology) -> dict:
     out = {"modules": list(t.modules), "connections": [_connection(c) for c in t.connections]}
     if t.dropped:
         out["dropped_connections"] = [_connection(c) for c in t.dropped]
+    if t.joints:
+        out["joints"] = {str(m): _angles(a) for m, a in t.joints}
     return out
 
 
@@ -251,6 +268,75 @@ def report_document(outcome, world: str) -> dict:
     }
 
 
+def _load(load, t) -> dict:
+    """A peak load of a deploy check as the document gives it."""
+    if load is None:
+        return None
+    if hasattr(load, "dof"):
+        return {"module": load.module, "dof": load.dof.value, "torque": _num(load.torque), "limit": load.limit,
+                "time": round(t, ROUND)}
+    return _connection(load.connection) | {"pull": _num(load.pull), "bending": _num(load.bending),
+                                           "pull_limit": load.pull_limit, "bending_limit": load.bending_limit,
+                                           "time": round(t, ROUND)}
+
+
+def deploy_document(deployment: Deployment, name: str, check=None) -> dict:
+    """``smores.deploy/1``: the deploy phase's joint trajectories (s, rad), its working pose and, with
+    ``check`` (a :class:`~smores_cli.verify.DeployCheck`), what the independent check found; schema-checked."""
+    doc = {
+        "format": DEPLOY,
+        "name": name,
+        "duration": round(deployment.duration, ROUND),
+        "joint_speed": deployment.joint_speed,
+        "staging": deployment.staging,
+        "trajectories": [{"module": m, "dof": Dof(d).key,
+                          "samples": [[round(float(t), ROUND), round(float(a), ROUND)] for t, a in rows]}
+                         for (m, d), rows in deployment.trajectories.items()],
+        "working": {str(m): _angles(a) for m, a in deployment.working.items()},
+    }
+    if check is not None:
+        margin = None if np.isnan(check.least_margin) else _num(check.least_margin)
+        doc["check"] = {"ok": check.ok, "samples": check.samples, "step": check.step, "least_margin": margin,
+                        "peak_joint": _load(check.peak_joint, check.peak_joint_time),
+                        "peak_connection": _load(check.peak_connection, check.peak_connection_time),
+                        "violations": [{"kind": v.kind, "message": v.message,
+                                        "time": None if v.time is None else round(v.time, ROUND)}
+                                       for v in check.violations]}
+    from .schemas import check as schema_check
+    from .yaml_source import Source
+
+    schema_check(doc, "deploy", Source(f"<{DEPLOY}>"))
+    return doc
+
+
+def read_deployment(doc: dict, modules: tuple = (), field: str = "") -> Deployment:
+    """Rebuild a :class:`~smores_cli.core.Deployment` from a ``smores.deploy/1`` document (schema-checked; errors
+    name the field under ``field``, e.g. ``deploy`` for a plan's deploy phase); ids of ``working`` are typed by
+    ``modules`` (a plan's topology) or by the trajectories' ids."""
+    from .schemas import check as schema_check
+    from .yaml_source import Source
+
+    prefix = f"{field}." if field else ""
+    try:
+        schema_check(doc, "deploy", Source(""))
+    except InputError as err:
+        raise InputError(err.message, field=f"{prefix}{err.field}" if err.field else field or None,
+                         expected=err.expected) from None
+    ids = list(modules) + [t["module"] for t in doc["trajectories"]]
+    trajectories = {}
+    for i, t in enumerate(doc["trajectories"]):
+        key = (t["module"], Dof(t["dof"].upper()))
+        if key in trajectories:
+            raise InputError(f"{key[1].value} of module {t['module']!r} has two trajectories",
+                             field=f"{prefix}trajectories[{i}]", expected="one trajectory per joint")
+        trajectories[key] = np.array(t["samples"], dtype=float).reshape(-1, 2)
+    working = {}
+    for k, a in doc["working"].items():
+        table = {str(m): m for m in ids}
+        working[table.get(k, k)] = JointAngles(**a)
+    return Deployment(trajectories, float(doc["duration"]), working, float(doc["joint_speed"]), doc["staging"])
+
+
 def check_document(violations) -> dict:
     """``smores check`` output: ``{"format": "smores.check/1", "ok", "violations": [...]}`` (first 100)."""
     return {"format": "smores.check/1", "ok": not violations, "count": len(violations),
@@ -267,9 +353,12 @@ def _read_topology(doc: dict) -> Topology:
     def conn(c):
         return Connection(c["a"], Face(c["face_a"]), c["b"], Face(c["face_b"]), c.get("orientation"))
 
-    return Topology(name=doc["name"], module_width=float(doc["module_width"]), modules=tuple(t["modules"]),
+    modules = tuple(t["modules"])
+    joints = tuple((_typed(modules, k, f"topology.joints.{k}"), JointAngles(**a))
+                   for k, a in t.get("joints", {}).items())
+    return Topology(name=doc["name"], module_width=float(doc["module_width"]), modules=modules,
                     connections=tuple(conn(c) for c in t["connections"]),
-                    dropped=tuple(conn(c) for c in t.get("dropped_connections", [])))
+                    dropped=tuple(conn(c) for c in t.get("dropped_connections", [])), joints=joints)
 
 
 def _typed(ids, key: str, field: str):

@@ -204,7 +204,8 @@ def _unique_keys(pairs):
     return out
 
 
-_SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan"}
+_SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan",
+                     "smores.deploy/1": "deploy"}
 """The schema of each document format, so a command that reads several formats checks each by its own."""
 
 

@@ -27,4 +27,24 @@ def summary_text(doc: dict) -> str:
         lines.append(f"  {i}. depth {g['depth']}: {acts}")
     if "makespan" in doc:
         lines.append(f"makespan: {doc['makespan']:.1f} s")
+    if "deploy" in doc:
+        lines.extend(_deploy_lines(doc["deploy"]))
     return "\n".join(lines)
+
+
+def _deploy_lines(d: dict) -> list:
+    """The deploy phase: duration, the joints it moves, the worst load against its limit."""
+    moved = ", ".join(f"{t['dof'].upper()} of {t['module']}" for t in d["trajectories"]) or "none"
+    lines = [(f"deploy: {d['duration']:.2f} s ({d['staging'] or 'nothing moves'}, joints at most "
+             f"{d['joint_speed']:g} rad/s), joints moved: {moved}")]
+    check = d.get("check") or {}
+    j, c = check.get("peak_joint"), check.get("peak_connection")
+    if j:
+        lines.append(f"  peak joint load: {j['dof']} of module {j['module']!r} {j['torque']:.2f} N m of "
+                     f"{j['limit']:g} N m ({j['torque'] / j['limit']:.0%}) at t = {j['time']:.2f} s")
+    if c:
+        ratio = max(c["pull"] / c["pull_limit"], c["bending"] / c["bending_limit"])
+        lines.append(f"  peak connector load: {c['a']!r}.{c['face_a']}-{c['b']!r}.{c['face_b']} bending "
+                     f"{c['bending']:.2f} N m of {c['bending_limit']:g}, pull {c['pull']:.1f} N of "
+                     f"{c['pull_limit']:g} ({ratio:.0%}) at t = {c['time']:.2f} s")
+    return lines
