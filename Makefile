@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXAMPLES := $(patsubst examples/%/topology.yaml,%,$(wildcard examples/*/topology.yaml))
+# The examples with a working pose that deploys (overloaded-arm's is refused, by design).
+DEPLOYABLE := mobile-manipulator-working walker-standing holonomic-vehicle-working rc-car-working
 
 .PHONY: install test demo examples bench experiments scaling clean
 
@@ -38,6 +40,10 @@ examples: install
 	  mkdir -p out/$$e && \
 	  $(BIN)/smores plan examples/$$e/topology.yaml examples/$$e/poses.yaml -o out/$$e/plan.json && \
 	  echo "out/$$e/plan.json" || exit 1; \
+	done
+	@for e in $(DEPLOYABLE); do \
+	  $(BIN)/smores deploy out/$$e/plan.json -o out/$$e/deploy.json && \
+	  echo "out/$$e/deploy.json" || exit 1; \
 	done
 
 # Every benchmark, then each figure against the one recorded in docs/performance.md (ratios printed).
