@@ -33,6 +33,7 @@ def jobs(tmp_path_factory):
         "plan-deploy-routed": f"smores plan {WALKER / 'topology.yaml'} {WALKER / 'poses.yaml'} --deploy "
                               "--joint-speed 0.25",
         "no-joints": plan_cmd("rc-car", "-o plan.json") + " && smores deploy plan.json -o out.json",
+        "plan-no-joints": plan_cmd("rc-car", "--deploy -o out.json"),
         "overloaded": plan_cmd("overloaded-arm", "-o plan.json") + " && smores deploy plan.json -o out.json",
         "plan-overloaded": plan_cmd("overloaded-arm", "--deploy -o out.json"),
         "old-plan": plan_cmd("walker-standing", "-o new.json") + " && python -c 'import json, sys; "
@@ -97,6 +98,9 @@ def test_a_routed_plan_with_a_slower_joint_speed(jobs):
 def test_a_plan_without_joints_has_nothing_to_deploy_to(jobs):
     r = jobs["no-joints"].result()
     assert_error(r, "plan.json", "topology.joints", "the topology has no working pose to deploy to")
+    assert_no_output_file(r.folder)
+    r = jobs["plan-no-joints"].result()
+    assert_error(r, str(EXAMPLES / "rc-car" / "topology.yaml"), "joints", "no working pose to deploy to")
     assert_no_output_file(r.folder)
 
 

@@ -1,18 +1,22 @@
 import json
 
 import jsonschema
+import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from smores_cli.core import Deployment, Dof, JointAngles
 from smores_cli.core.validation import validate
 from smores_cli.experiments.floors import random_floor
 from smores_cli.experiments.generation import random_topology
 from smores_cli.io import documents as docs
+from smores_cli.io import load_poses, load_topology
 from smores_cli.io.output import dumps
 from smores_cli.io.schemas import schema
 from smores_cli.planning import plan
 
 from .conftest import load_task
+from .test_cli import EXAMPLES
 
 
 def _check(doc, name):
@@ -79,3 +83,30 @@ def test_mixed_int_and_string_ids_survive_the_round_trip():
     back = docs.read_plan(json.loads(dumps(docs.plan_document(p))))
     assert set(back.assignment.mapping) == {0, "arm"}
     assert set(back.assignment.mapping.values()) == {"a", 7}
+
+
+def test_a_plan_carries_the_topology_joints_and_old_plans_load_without_them():
+    top, _ = load_topology(str(EXAMPLES / "walker-standing" / "topology.yaml"))
+    floor, _ = load_poses(str(EXAMPLES / "walker-standing" / "poses.yaml"))
+    doc = json.loads(dumps(docs.plan_document(plan(top, floor))))
+    _check(doc, "plan")
+    assert doc["topology"]["joints"]["1"] == {"pan": 0.0, "tilt": -1.5708, "left": 0.0, "right": 0.0}
+    back = docs.read_plan(doc).assignment.unfolding.topology
+    assert dict(back.joints) == {m: JointAngles(tilt=-1.5708) for m in (1, 2, 3, 4)}
+    del doc["topology"]["joints"]
+    assert docs.read_plan(doc).assignment.unfolding.topology.joints == ()
+
+
+def test_a_deployment_round_trips_through_its_document():
+    d = Deployment({("a", Dof.TILT): np.array([[0.0, 0.0], [1.0, 0.5]]),
+                    (2, Dof.PAN): np.array([[0.0, 0.0], [1.0, 0.0], [3.0, -1.0]])}, 3.0,
+                   {"a": JointAngles(tilt=0.5), 2: JointAngles(pan=-1.0)}, 0.5, "one at a time, distal first")
+    doc = json.loads(dumps(docs.deploy_document(d, "t")))
+    _check(doc, "deploy")
+    back = docs.read_deployment(doc)
+    assert back.duration == 3.0 and back.staging == d.staging and back.joint_speed == 0.5
+    assert back.working == d.working  # ids typed by the trajectories' ids: 2 stays an integer
+    assert set(back.trajectories) == set(d.trajectories)
+    for k, rows in d.trajectories.items():
+        np.testing.assert_array_equal(back.trajectories[k], rows)
+    assert dumps(docs.deploy_document(back, "t")) == dumps(doc)

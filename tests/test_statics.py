@@ -22,6 +22,7 @@ from smores_cli.core import (
     clamp_at,
     forward_kinematics,
     ground_reactions,
+    housings,
     self_collisions,
     settle,
     static_loads,
@@ -31,7 +32,7 @@ from smores_cli.core import (
     working_pose,
 )
 from smores_cli.core.dofs import rotation, translation
-from smores_cli.core.statics import below_floor, floor_contacts
+from smores_cli.core.statics import below_floor, box_corners, floor_contacts
 from smores_cli.io import load_topology
 
 from .strategies import trees
@@ -289,3 +290,36 @@ def test_the_walker_stands_on_its_feet():
         c = connection(wp.connection_loads, hip)
         assert c.shear == pytest.approx(MG / 4, rel=1e-4) and c.bending == pytest.approx(MG * W / 8, rel=1e-4)
         assert c.pull == pytest.approx(0, abs=1e-6)
+
+
+def test_housings_square_a_turned_module_about_its_axle_and_keep_its_centre():
+    # module 1 on 0's TOP, raised 0.3 rad: its box is turned 0.3 rad about its axle (y); its housing is squared
+    top = Topology("pair", W, (0, 1), (Connection(1, Face.BOTTOM, 0, Face.TOP),), joints=((0, JointAngles(tilt=0.3)),))
+    posture = forward_kinematics(validate(top))
+    round_ = housings(posture)
+    np.testing.assert_allclose(round_.centres, posture.centres, atol=1e-15)
+    np.testing.assert_allclose(round_.frame(1)[:3, :3], np.eye(3), atol=1e-12)  # squared with gravity
+    assert abs(posture.frame(1)[0, 2]) == pytest.approx(math.sin(0.3))  # the true box is turned
+    # a quarter turn is the same cube: at multiples of 90 deg the housings are the boxes
+    for tilt in (0.0, math.pi / 2, -math.pi / 2):
+        top_q = Topology("pair", W, (0, 1), (Connection(1, Face.BOTTOM, 0, Face.TOP),),
+                         joints=((0, JointAngles(tilt=tilt)),))
+        p = forward_kinematics(validate(top_q))
+        corners = np.sort(box_corners_of(housings(p)), axis=1)
+        np.testing.assert_allclose(corners, np.sort(box_corners_of(p), axis=1), atol=1e-12)
+
+
+def box_corners_of(posture) -> np.ndarray:
+    return np.round(box_corners(posture.frames, posture.width), 12)
+
+
+def test_round_housings_roll_on_their_wheels_instead_of_digging_into_the_floor():
+    # the mobile manipulator half way up: with boxes module 4 drives a corner 16.6 mm into the floor and the whole
+    # structure lifts onto it (unstable); its housing rolls, and the vehicle stays on the floor
+    top, _ = load_topology(str(EXAMPLES / "mobile-manipulator-working" / "topology.yaml"))
+    u = validate(top)
+    half = {4: JointAngles(tilt=math.pi / 4), 5: JointAngles(tilt=math.pi / 8)}
+    boxes = working_pose(u, half)
+    assert boxes.lift == pytest.approx(W / 2 * (math.sqrt(2) - 1), abs=1e-9) and not boxes.stable
+    rolled = working_pose(u, half, round_housings=True)
+    assert rolled.lift == pytest.approx(0.0, abs=1e-12) and rolled.stable and rolled.contacts == (0, 1, 2, 3, 4)

@@ -317,11 +317,7 @@ def read_deployment(doc: dict, modules: tuple = (), field: str = "") -> Deployme
     from .yaml_source import Source
 
     prefix = f"{field}." if field else ""
-    try:
-        schema_check(doc, "deploy", Source(""))
-    except InputError as err:
-        raise InputError(err.message, field=f"{prefix}{err.field}" if err.field else field or None,
-                         expected=err.expected) from None
+    schema_check(doc, "deploy", Source(""), within=field)
     ids = list(modules) + [t["module"] for t in doc["trajectories"]]
     trajectories = {}
     for i, t in enumerate(doc["trajectories"]):

@@ -251,5 +251,7 @@ def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) ->
         raise InputError(what, file=name, field="format", expected=" or ".join(formats))
     if schema_name:
         check(doc, _SCHEMA_OF_FORMAT.get(doc.get("format"), schema_name) if formats else schema_name, source)
+        if isinstance(doc.get("deploy"), dict) and doc.get("format") == "smores.plan/1":  # a plan's deploy phase
+            check(doc["deploy"], "deploy", source, within="deploy")
     return doc, source
 

@@ -113,8 +113,9 @@ def _explain(err) -> tuple[str, str | None]:
     return err.message, desc
 
 
-def check(data, name: str, source: Source) -> None:
-    """Validate ``data`` against schema ``name``.
+def check(data, name: str, source: Source, within: str = "") -> None:
+    """Validate ``data`` against schema ``name``; ``within`` is where ``data`` sits in its document (e.g.
+    ``deploy`` for a plan's deploy phase), the prefix of the fields named.
 
     Raises
     ------
@@ -133,6 +134,8 @@ def check(data, name: str, source: Source) -> None:
         extra = [k for k in err.instance if k not in err.schema.get("properties", {})]
         path += extra[:1]
     field = _path_of(data, path) or None
+    if within:
+        field = f"{within}.{field}" if field else within
     line = None
     if not path:  # the whole document is at fault
         line = source.lines.get("")
