@@ -161,3 +161,11 @@ def test_a_deployment_is_a_frozen_value():
     d = Deployment({}, 0.0, {})
     with pytest.raises(AttributeError):
         d.duration = 1.0
+
+
+def test_a_wheel_turning_a_bare_face_is_timed_but_moves_no_module():
+    u = validate(chain(1, 1, 0.0))  # 0's LEFT face holds nothing
+    d = plan_deployment(u, {0: JointAngles(left=100.0)})
+    assert d.duration == pytest.approx(100.0 / JOINT_SPEED)
+    report = check_deployment(u, d)
+    assert report.ok and report.samples == 2  # the start and the end: the posture never changes

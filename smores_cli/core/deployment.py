@@ -26,7 +26,8 @@ the deepest (distal) modules' joints first; by depth, proximal first; one
 joint at a time, distal first; one at a time, proximal first.  The first
 staging whose every sample passes is the deployment.  Samples are taken so
 that no joint moves more than :data:`STEP` (0.02 rad, 1.1 deg) between two
-of them, at the start and end of every stage included.
+of them, at the start and end of every stage included (a joint whose face
+holds no connection turns a bare face and moves no module: it sets no step).
 
 The statics are quasi-static (no inertia) and the floor is flat; the plan is
 re-checked by :func:`smores_cli.verify.check_deployment`, on its own samples.
@@ -167,11 +168,20 @@ def _deployment(timed: list, duration: float, working: Mapping, speed: float, na
     return Deployment(trajectories, duration, dict(working), speed, name)
 
 
+def _moves_modules(unfolding, module, dof) -> bool:
+    """Whether ``dof`` of ``module`` moves modules: its face holds a connection (else it turns a bare face)."""
+    face = Dof(dof).face
+    return any((c.a == module and c.face_a is face) or (c.b == module and c.face_b is face)
+               for c in unfolding.topology.connections)
+
+
 def _first_problem(unfolding, deployment: Deployment, timed: list, model, step: float):
     """``(t, message)`` of the first sample of ``deployment`` that fails, or None; samples no more than ``step``
-    rad of any joint apart, every stage's end included."""
+    rad of any joint that moves modules apart (a joint turning a bare face changes no posture), every stage's
+    end included."""
     for start, end, stage in timed:
-        n = max(1, math.ceil(max(abs(a) for _, _, a in stage) / step))
+        way = max((abs(a) for m, d, a in stage if _moves_modules(unfolding, m, d)), default=0.0)
+        n = max(1, math.ceil(way / step))
         for i in range(1, n + 1):
             t = start + (end - start) * i / n
             angles = angles_at(deployment, t)

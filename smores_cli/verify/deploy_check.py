@@ -2,8 +2,9 @@
 
 :func:`check_deployment` re-derives from a :class:`~smores_cli.core.Deployment`
 and the topology alone what the deploy phase promises, on its own samples
-(uniform in time, no joint moving more than :data:`CHECK_STEP` between two,
-every trajectory row included), not the planner's stages:
+(uniform in time, no joint that moves modules turning more than
+:data:`CHECK_STEP` between two, every trajectory row included), not the
+planner's stages:
 
 ``trajectory``
     every row is finite, times strictly increase from ``(0, 0)`` (the flat
@@ -140,9 +141,13 @@ def _trajectory_violations(deployment, joint_speed: float) -> list:
     return out
 
 
-def _times(deployment) -> np.ndarray:
-    """Sample instants: uniform, no joint moving more than :data:`CHECK_STEP` apart, plus every row's time."""
-    rates = [np.abs(np.diff(r[:, 1])) / np.diff(r[:, 0]) for r in deployment.trajectories.values()]
+def _times(unfolding, deployment) -> np.ndarray:
+    """Sample instants: uniform, no joint that moves modules (its face holds a connection) turning more than
+    :data:`CHECK_STEP` apart, plus every row's time."""
+    held = {(c.a, c.face_a) for c in unfolding.topology.connections} | {
+        (c.b, c.face_b) for c in unfolding.topology.connections}
+    rates = [np.abs(np.diff(r[:, 1])) / np.diff(r[:, 0]) for (m, d), r in deployment.trajectories.items()
+             if (m, Dof(d).face) in held]
     fastest = max((float(x.max()) for x in rates if len(x)), default=0.0)
     n = max(1, math.ceil(deployment.duration * fastest / CHECK_STEP))
     rows = [r[:, 0] for r in deployment.trajectories.values()]
@@ -169,7 +174,7 @@ def check_deployment(unfolding, deployment, model=SMORES_EP, joint_speed: float 
     found = _trajectory_violations(deployment, joint_speed)
     if found:
         return DeployCheck(tuple(found), 0, None, None, None, None, math.nan)
-    times = _times(deployment)
+    times = _times(unfolding, deployment)
     peak_j = peak_c = None
     tj = tc = None
     least = math.inf
