@@ -169,3 +169,22 @@ def test_a_wheel_turning_a_bare_face_is_timed_but_moves_no_module():
     assert d.duration == pytest.approx(100.0 / JOINT_SPEED)
     report = check_deployment(u, d)
     assert report.ok and report.samples == 2  # the start and the end: the posture never changes
+
+
+def test_when_all_at_once_overloads_a_later_staging_is_found():
+    # the mobile manipulator's arm all at once weighs 0.87 N m on 4's TILT as it leaves the floor; raising the
+    # gripper first (distal first) only 0.78 N m.  With TILTs that hold 0.82 N m only the second one passes.
+    u, working = example("mobile-manipulator-working")
+    weak = ModuleModel(tilt_torque=0.82)
+    together = Deployment({(m, dof): np.array([[0.0, 0.0], [math.pi, a]]) for m, dof, a in moving_joints(working)},
+                          math.pi, working)
+    refused = check_deployment(u, together, weak)
+    assert [v.kind for v in refused.violations] == ["load"]
+    assert "TILT of module 4: 0.87 N m over its limit 0.82 N m" in refused.violations[0].message
+    d = plan_deployment(u, working, weak)
+    assert d.staging == "distal first"
+    assert d.duration == pytest.approx((0.7854 + 1.5708) / JOINT_SPEED)
+    np.testing.assert_allclose(d.trajectories[(5, Dof.TILT)], [[0.0, 0.0], [1.5708, 0.7854]])
+    np.testing.assert_allclose(d.trajectories[(4, Dof.TILT)], [[0.0, 0.0], [1.5708, 0.0], [4.7124, 1.5708]])
+    report = check_deployment(u, d, weak)
+    assert report.ok and report.peak_joint.torque <= 0.82
