@@ -176,8 +176,9 @@ def test_when_all_at_once_overloads_a_later_staging_is_found():
     # gripper first (distal first) only 0.78 N m.  With TILTs that hold 0.82 N m only the second one passes.
     u, working = example("mobile-manipulator-working")
     weak = ModuleModel(tilt_torque=0.82)
-    together = Deployment({(m, dof): np.array([[0.0, 0.0], [math.pi, a]]) for m, dof, a in moving_joints(working)},
-                          math.pi, working)
+    span = 1.5708 / JOINT_SPEED  # 4's quarter turn at the joint speed
+    together = Deployment({(m, dof): np.array([[0.0, 0.0], [span, a]]) for m, dof, a in moving_joints(working)},
+                          span, working)
     refused = check_deployment(u, together, weak)
     assert [v.kind for v in refused.violations] == ["load"]
     assert "TILT of module 4: 0.87 N m over its limit 0.82 N m" in refused.violations[0].message
