@@ -34,6 +34,8 @@ def jobs(tmp_path_factory):
                               "--joint-speed 0.25",
         "no-joints": plan_cmd("rc-car", "-o plan.json") + " && smores deploy plan.json -o out.json",
         "plan-no-joints": plan_cmd("rc-car", "--deploy -o out.json"),
+        "pipeline": f"smores unfold {WALKER / 'topology.yaml'} | smores assign - --poses {WALKER / 'poses.yaml'} "
+                    "| smores sequence - | smores deploy -",
         "overloaded": plan_cmd("overloaded-arm", "-o plan.json") + " && smores deploy plan.json -o out.json",
         "plan-overloaded": plan_cmd("overloaded-arm", "--deploy -o out.json"),
         "old-plan": plan_cmd("walker-standing", "-o new.json") + " && python -c 'import json, sys; "
@@ -85,6 +87,13 @@ def test_plan_deploy_appends_the_phase_and_summary_shows_it(jobs):
     assert "deploy: 3.14 s (all at once, joints at most 0.5 rad/s), joints moved: TILT of 1, TILT of 2, TILT of 3, " \
            "TILT of 4" in r.out
     assert "peak joint load: TILT of module" in r.out and "peak connector load: " in r.out
+
+
+def test_the_working_pose_travels_through_the_piecewise_pipeline(jobs):
+    r = jobs["pipeline"].result()
+    assert r.rc == 0 and r.err == "", r.err
+    doc = deploy_doc(r.out)
+    assert doc["duration"] == pytest.approx(3.1416) and len(doc["trajectories"]) == 4
 
 
 def test_a_routed_plan_with_a_slower_joint_speed(jobs):

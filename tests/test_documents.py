@@ -110,3 +110,14 @@ def test_a_deployment_round_trips_through_its_document():
     for k, rows in d.trajectories.items():
         np.testing.assert_array_equal(back.trajectories[k], rows)
     assert dumps(docs.deploy_document(back, "t")) == dumps(doc)
+
+
+def test_every_document_of_a_topology_with_joints_matches_its_schema():
+    top, _ = load_topology(str(EXAMPLES / "walker-standing" / "topology.yaml"))
+    floor, _ = load_poses(str(EXAMPLES / "walker-standing" / "poses.yaml"))
+    p = plan(top, floor)
+    for doc, name in ((docs.unfolded_document(p.assignment.unfolding), "unfolded"),
+                      (docs.assigned_document(p.assignment), "assigned"), (docs.plan_document(p), "plan")):
+        _check(doc, name)
+        assert doc["topology"]["joints"]["2"]["tilt"] == -1.5708
+        assert dict(docs.read_unfolding(doc).topology.joints) == dict(top.joints)

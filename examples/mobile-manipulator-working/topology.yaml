@@ -2,8 +2,8 @@
 # examples/mobile-manipulator, assembled flat as there, then its arm raised.
 # Module 4 (on the root's BOTTOM) turns its body a quarter turn on its TILT, so
 # that 5 and 6 stand upright on it; 5 leans 6, the gripper, 45 deg forward
-# over the vehicle.  `smores validate` reports the posture's statics
-# (docs/joints.md); planning ignores the joints.
+# over the vehicle.  `smores validate` reports the posture's statics and
+# `smores plan ... --deploy` plans the motion to it (docs/joints.md).
 name: mobile-manipulator-working
 module_width: 0.08
 modules: [0, 1, 2, 3, 4, 5, 6]
