@@ -204,7 +204,8 @@ def _unique_keys(pairs):
     return out
 
 
-_SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan"}
+_SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assigned", "smores.plan/1": "plan",
+                     "smores.deploy/1": "deploy"}
 """The schema of each document format, so a command that reads several formats checks each by its own."""
 
 
@@ -250,5 +251,7 @@ def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) ->
         raise InputError(what, file=name, field="format", expected=" or ".join(formats))
     if schema_name:
         check(doc, _SCHEMA_OF_FORMAT.get(doc.get("format"), schema_name) if formats else schema_name, source)
+        if isinstance(doc.get("deploy"), dict) and doc.get("format") == "smores.plan/1":  # a plan's deploy phase
+            check(doc["deploy"], "deploy", source, within="deploy")
     return doc, source
 
