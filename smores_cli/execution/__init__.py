@@ -22,6 +22,7 @@ _NAMES = {
     "IdealFleet": "ideal_fleet",
     "run_session": "session",
     "simulate": "sim.simulate",
+    **dict.fromkeys(["ArticulatedWorld", "DeployOutcome", "deploy"], "sim.articulated"),
     "execute_on_fleet": "link.execute", "serve": "link.emulator", "read_key": "link.protocol",
 }
 __all__ = sorted(_NAMES)

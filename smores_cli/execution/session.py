@@ -24,7 +24,8 @@ __all__ = ["run_session"]
 
 
 def run_session(plan, plan_doc: dict, fleet, *, world: str, log_path=None, metadata: dict | None = None,
-                max_time: float | None = None, progress=None, initial=(), undock=(), start=None) -> dict:
+                max_time: float | None = None, progress=None, initial=(), undock=(), start=None,
+                then=None) -> dict:
     """Run ``plan`` on ``fleet`` with :func:`~smores_cli.execution.executive.execute`; return its ``smores.report/1``.
 
     Parameters
@@ -50,6 +51,9 @@ def run_session(plan, plan_doc: dict, fleet, *, world: str, log_path=None, metad
         (:func:`~smores_cli.execution.executive.execute`).
     start : callable, optional
         ``start()`` brings the fleet up once the log is open (e.g. ``UdpFleet.start``).
+    then : callable, optional
+        ``then(log, t)`` runs a next phase after a successful assembly (a deploy phase, logged from ``t``, the
+        fleet's time); the dict it returns is added to the report.
 
     Raises
     ------
@@ -76,6 +80,8 @@ def run_session(plan, plan_doc: dict, fleet, *, world: str, log_path=None, metad
                 _log_failure(log, plan, fleet, world, exc)
             raise
         report = docs.report_document(outcome, world)
+        if then is not None and outcome.success:
+            report.update(then(log, float(fleet.time())))
         if log is not None:
             log.attach("report.json", report)
     return report

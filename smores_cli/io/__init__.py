@@ -24,6 +24,7 @@ _NAMES = {
     **dict.fromkeys(["check_values", "MAX_TEXT_BYTES", "MAX_DOCUMENT_BYTES", "MAX_DEPTH", "MAX_ALIAS_NODES"],
                     "limits"),
     "read_initial_connections": "documents",
+    **dict.fromkeys(["read_deploy_phase", "deploy_report_fields", "DeployPhase"], "deploy_phase"),
     **dict.fromkeys(["RunLog", "Run", "read_run"], "runlog"),
     "RESULT_KINDS": "plots", "plot_run": "plots", "plot_results": "result_plots",
 }

@@ -39,7 +39,7 @@ from .records import _INT_TEXT, _MAGIC, _MODULE_TOPIC, EVENTS_TOPIC, RUN_METADAT
 
 __all__ = ["Run", "read_run"]
 
-KINDS = ("pose", "cmd", "alignment", "events")
+KINDS = ("pose", "cmd", "alignment", "events", "joints")
 """What :func:`read_run` reads on demand, each through its own topics."""
 
 
@@ -68,6 +68,9 @@ class Run:
     alignment : mapping
         ``id -> ndarray (n, 4)``: t (s), x' (m), y' (m), theta' (rad), all of a
         module's samples in one array in time order (retries are gaps in t).
+    joints : mapping
+        ``id -> ndarray (n, 9)``: t (s), the LEFT, RIGHT, PAN, TILT angles (rad) and their torques (N m), of a
+        deploy phase (empty without one).
     alignment_axis : mapping
         ``id -> "x" | "y"``: the controlled offset of each module's alignment
         (its latest sample's axis).
@@ -105,6 +108,7 @@ class Run:
     module_width: float = DEFAULT_MODULE_WIDTH
     start_ns: int = 0
     end: float | None = None
+    joints: Mapping = field(default_factory=dict)
 
 
 def _corrupt(name: str, exc: Exception) -> InputError:
@@ -209,8 +213,13 @@ def _decode_alignment(doc) -> tuple:
     return float(doc["x"]), float(doc["y"]), float(doc["theta"]), str(doc["axis"])
 
 
-_DECODERS = {"pose": _decode_pose, "cmd": _decode_command, "alignment": _decode_alignment}
-_WIDTHS = {"pose": 5, "cmd": 5, "alignment": 4}  # rows as collected: a pose's t, x, y, qz, qw
+def _decode_joints(doc) -> tuple:
+    a, q = doc["angle"], doc["torque"]
+    return tuple(float(x[k]) for x in (a, q) for k in ("left", "right", "pan", "tilt"))
+
+
+_DECODERS = {"pose": _decode_pose, "cmd": _decode_command, "alignment": _decode_alignment, "joints": _decode_joints}
+_WIDTHS = {"pose": 5, "cmd": 5, "alignment": 4, "joints": 9}  # rows as collected: a pose's t, x, y, qz, qw
 _EVENT_LINE = re.compile(r"(?P<kind>[A-Za-z0-9_.\-]+): (?:module (?P<module>\S+)(?: |$))?(?P<rest>.*)", re.DOTALL)
 
 
@@ -238,10 +247,10 @@ def _decode_event(doc, t: float, ids: _Ids) -> dict:
             "message": str(doc["detail"])}
 
 
-_FIELDS = {"pose": "poses", "cmd": "commands", "alignment": "alignment"}
+_FIELDS = {"pose": "poses", "cmd": "commands", "alignment": "alignment", "joints": "joints"}
 """The :class:`Run` field of each kind of module message."""
 _KIND_OF = {"poses": "pose", "commands": "cmd", "alignment": "alignment", "alignment_axis": "alignment",
-            "events": "events"}
+            "events": "events", "joints": "joints"}
 """The kind of message each lazily read :class:`Run` field is made of."""
 
 
@@ -516,7 +525,7 @@ def read_run(path) -> Run:
             source.read(KINDS, reader)
     seen = {ids(m[1]) for m in map(_MODULE_TOPIC.fullmatch, source.topics) if m is not None}
     order = list(ids.order) + sorted((m for m in seen if m not in ids.known.values()), key=id_key)
-    lazy = {key: _LazyMapping(source, key) for key in ("poses", "commands", "alignment", "alignment_axis")}
+    lazy = {key: _LazyMapping(source, key) for key in ("poses", "commands", "alignment", "alignment_axis", "joints")}
     stats = summary.statistics if summary is not None else None
     end = (stats.message_end_time - source.start_ns) / 1e9 if stats is not None and stats.message_count else None
     return Run(**lazy, events=_LazySequence(source, "events"), attachments=attachments, metadata=metadata,

@@ -39,6 +39,11 @@ Topics
     ``smores.ModuleCommand`` (``schemas/smores.ModuleCommand.schema.json``).
 ``/modules/<id>/alignment``
     ``smores.Alignment`` (``schemas/smores.Alignment.schema.json``), every sample.
+``/modules/<id>/joints``
+    ``smores.JointState`` (``schemas/smores.JointState.schema.json``): the
+    module's four joint angles and motor torques in a deploy phase, every
+    sample; ``/tf`` and ``/scene`` then carry full 3D poses
+    (:meth:`RunLog.frames_3d`), so Foxglove shows the robot standing up.
 
 What is not re-logged
 ---------------------
@@ -114,7 +119,7 @@ _MAGIC = b"\x89MCAP0\r\n"
 _ID_TEXT = re.compile(r"[A-Za-z0-9_.\-]+")
 _INT_TEXT = re.compile(r"-?[0-9]+")
 _KIND_TEXT = re.compile(r"[A-Za-z0-9_.\-]+")
-_MODULE_TOPIC = re.compile(r"/modules/([^/]+)/(pose|cmd|alignment)")
+_MODULE_TOPIC = re.compile(r"/modules/([^/]+)/(pose|cmd|alignment|joints)")
 
 # Scene colours (r, g, b, a): paper's Fig. 17 draws helpers blue.
 _FREE_COLOR = {"r": 0.96, "g": 0.62, "b": 0.16, "a": 1.0}
@@ -197,7 +202,7 @@ FOXGLOVE_SCHEMAS = {
 }
 """JSON Schemas smores embeds for the ``foxglove.*`` topics (compatible with Foxglove's own)."""
 
-SMORES_SCHEMAS = ("smores.ModuleCommand", "smores.Alignment", "smores.Event")
+SMORES_SCHEMAS = ("smores.ModuleCommand", "smores.Alignment", "smores.Event", "smores.JointState")
 """smores' own message schemas, in ``schemas/<name>.schema.json``."""
 
 

@@ -64,6 +64,31 @@ assert (_DIGITS, _QUATERNION_DIGITS) == (6, 7), "the templates' decimals"
 _INF = math.inf
 
 
+def _cube_entity(stamp: dict, text: str, role: str, state: str, pose: dict, w: float, color: dict,
+                 label: dict) -> dict:
+    """One module's ``/scene`` entity: its cube at ``pose`` and its id as a label at ``label``."""
+    return {
+        "timestamp": stamp, "frame_id": WORLD, "id": f"module_{text}",
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+        "metadata": [{"key": "role", "value": role}, {"key": "state", "value": state}],
+        "arrows": [], "cubes": [{"pose": pose, "size": {"x": w, "y": w, "z": w}, "color": color}],
+        "spheres": [], "cylinders": [], "lines": [], "triangles": [],
+        "texts": [{"pose": label, "billboard": True, "font_size": 14.0, "scale_invariant": True,
+                   "color": _LABEL_COLOR, "text": text}],
+        "models": [],
+    }
+
+
+def _rotation_quaternion(frame) -> dict:
+    """The unit quaternion (x, y, z, w; w >= 0) of a 4x4 pose's rotation, to :data:`_QUATERNION_DIGITS`."""
+    m = [[float(frame[i][j]) for j in range(3)] for i in range(3)]
+    w = math.sqrt(max(0.0, 1.0 + m[0][0] + m[1][1] + m[2][2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0][0] - m[1][1] - m[2][2])) / 2, m[2][1] - m[1][2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0][0] + m[1][1] - m[2][2])) / 2, m[0][2] - m[2][0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0][0] - m[1][1] + m[2][2])) / 2, m[1][0] - m[0][1])
+    return {k: round(v, _QUATERNION_DIGITS) for k, v in zip("xyzw", (x, y, z, w), strict=True)}
+
+
 def _dumps(doc) -> bytes:
     return _ENCODER.encode(doc).encode()
 
@@ -423,18 +448,8 @@ class RunLog:
             color = _HELPER_COLOR if helper else _DOCKED_COLOR if state == "docked" else _FREE_COLOR
             label = {"position": {"x": round(x, _DIGITS), "y": round(y, _DIGITS), "z": w + 0.02},
                      "orientation": _quaternion(0.0)}
-            entities.append({
-                "timestamp": stamp, "frame_id": WORLD, "id": f"module_{text}",
-                "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
-                "metadata": [{"key": "role", "value": "helper" if helper else "module"},
-                             {"key": "state", "value": state}],
-                "arrows": [], "cubes": [{"pose": self._pose_doc(x, y, theta),
-                                         "size": {"x": w, "y": w, "z": w}, "color": color}],
-                "spheres": [], "cylinders": [], "lines": [], "triangles": [],
-                "texts": [{"pose": label, "billboard": True, "font_size": 14.0, "scale_invariant": True,
-                           "color": _LABEL_COLOR, "text": text}],
-                "models": [],
-            })
+            entities.append(_cube_entity(stamp, text, "helper" if helper else "module", state,
+                                         self._pose_doc(x, y, theta), w, color, label))
         if entities:
             self._write(SCENE_TOPIC, "foxglove.SceneUpdate", ns, {"deletions": [], "entities": entities})
 
@@ -471,6 +486,60 @@ class RunLog:
             return
         for at, row in signal.due(ns, values, self._keep):
             self._write(signal.name, "smores.ModuleCommand", at, self._command_bytes(at, row))
+
+    def frames_3d(self, t: float, frames: dict, docked=frozenset()) -> None:
+        """Log full 3D body poses (a deploy phase): ``/tf`` transforms and ``/scene`` cubes, every call.
+
+        Parameters
+        ----------
+        t : float
+            Seconds from the start of the run.
+        frames : dict
+            ``id -> 4x4`` homogeneous body pose in the world frame (m).
+        docked : set, optional
+            Ids drawn docked (green).
+        """
+        self._check_open()
+        ns = _time(t)
+        stamp = _stamp(self.start_ns + ns)
+        w = self.module_width
+        transforms, entities = [], []
+        for module, frame in frames.items():
+            text = self._register_id(module)
+            x, y, z = _floats(TF_TOPIC, ("x", "y", "z"), *(float(v) for v in frame[0:3, 3]))
+            q = _rotation_quaternion(frame)
+            position = {"x": round(x, _DIGITS), "y": round(y, _DIGITS), "z": round(z, _DIGITS)}
+            transforms.append({"timestamp": stamp, "parent_frame_id": WORLD, "child_frame_id": f"module_{text}",
+                               "translation": position, "rotation": q})
+            color = (_HELPER_COLOR if text in self._helpers else _DOCKED_COLOR if module in docked
+                     else _FREE_COLOR)
+            label = {"position": {**position, "z": round(z + w / 2 + 0.02, _DIGITS)}, "orientation": _quaternion(0.0)}
+            entities.append(_cube_entity(stamp, text, "module", "docked" if module in docked else "free",
+                                         {"position": position, "orientation": q}, w, color, label))
+        if transforms:
+            self._write(TF_TOPIC, "foxglove.FrameTransforms", ns, {"transforms": transforms})
+            self._write(SCENE_TOPIC, "foxglove.SceneUpdate", ns, {"deletions": [], "entities": entities})
+
+    def joints(self, t: float, module, angle: dict, torque: dict) -> None:
+        """Log a module's joint state on ``/modules/<id>/joints`` (``smores.JointState``; every sample).
+
+        Parameters
+        ----------
+        t : float
+            Seconds from the start of the run.
+        module : int or str
+        angle, torque : dict
+            ``{"left", "right", "pan", "tilt"} ->`` rad and N m.
+        """
+        self._check_open()
+        topic, _ = self._module_topic(module, "joints")
+        keys = ("left", "right", "pan", "tilt")
+        a = _floats(topic, keys, *(angle[k] for k in keys))
+        q = _floats(topic, keys, *(torque[k] for k in keys))
+        ns = _time(t)
+        self._write(topic, "smores.JointState", ns,
+                    {"timestamp": _stamp(self.start_ns + ns), "angle": dict(zip(keys, a, strict=True)),
+                     "torque": dict(zip(keys, q, strict=True))})
 
     def alignment(self, t: float, module, x: float, y: float, theta: float, axis: str) -> None:
         """Log a pose-adjustment sample on ``/modules/<id>/alignment`` (``smores.Alignment``; every sample).
