@@ -79,7 +79,14 @@ __all__ = [
 LINK_MASS = 0.05
 """kg of each of a module's four links (a face plate); the body has the rest of the module's mass."""
 PLATE = 0.002
-"""m, half the thickness of a link's face plate (inside the shell)."""
+"""m, half the thickness of the TOP face's plate (inside the shell)."""
+WHEEL_WIDTH = 0.01
+"""m, the LEFT and RIGHT wheels' width (inside the shell, under their faces)."""
+WHEEL_PROTRUSION = 0.0015
+"""m the wheels' rims stand out of the shell (radius w/2 + this): a module whose axle is level stands on its
+wheels, as SMORES-EP does, and rolls on them."""
+SHELL_RELIEF = 0.001
+"""m each side of the shell's box lies inside the cube (neighbouring shells touch only when pressed)."""
 MU = 0.7
 """Shell-floor friction (rubber tyres on a lab floor, as :mod:`.world`)."""
 PHYSICS_HZ = 240.0
@@ -109,6 +116,7 @@ _LEFT, _RIGHT, _TILT, _PAN = 0, 1, 2, 3  # link (and joint) indices
 _JOINT_OF_DOF = {Dof.LEFT: _LEFT, Dof.RIGHT: _RIGHT, Dof.TILT: _TILT, Dof.PAN: _PAN}
 _LINK_OF_FACE = {Face.TOP: _PAN, Face.LEFT: _LEFT, Face.RIGHT: _RIGHT, Face.BOTTOM: _BASE}
 _DOFS = (Dof.LEFT, Dof.RIGHT, Dof.PAN, Dof.TILT)  # the protocol's order
+_SHELLS, _WHEELS, _FLOOR = 1, 2, 4  # collision groups
 
 
 def _face_in_link(face: Face, width: float) -> np.ndarray:
@@ -202,22 +210,25 @@ class ArticulatedWorld:
         floor = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self._floor = p.createMultiBody(0, floor, physicsClientId=c)
         p.changeDynamics(self._floor, _BASE, lateralFriction=MU, physicsClientId=c)
+        p.setCollisionFilterGroupMask(self._floor, _BASE, _FLOOR, _SHELLS | _WHEELS, physicsClientId=c)
         h = w / 2
-        shell = p.createCollisionShape(p.GEOM_BOX, halfExtents=[h, h, h], physicsClientId=c)
-        side = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.6 * h, PLATE, 0.6 * h],
-                                      collisionFramePosition=[0, -PLATE, 0], physicsClientId=c)
+        axle = p.getQuaternionFromEuler([math.pi / 2, 0, 0])  # a cylinder's own axis (z) along the axle (y)
+        shell = p.createCollisionShape(p.GEOM_CYLINDER, radius=h - SHELL_RELIEF, height=2 * (h - SHELL_RELIEF),
+                                       collisionFrameOrientation=axle, physicsClientId=c)
+        left, right = (p.createCollisionShape(p.GEOM_CYLINDER, radius=h + WHEEL_PROTRUSION, height=WHEEL_WIDTH,
+                                              collisionFramePosition=[0, -side * WHEEL_WIDTH / 2, 0],
+                                              collisionFrameOrientation=axle, physicsClientId=c)
+                       for side in (1, -1))
         top = p.createCollisionShape(p.GEOM_BOX, halfExtents=[PLATE, 0.6 * h, 0.6 * h],
                                      collisionFramePosition=[-PLATE, 0, 0], physicsClientId=c)
         inner = p.createCollisionShape(p.GEOM_BOX, halfExtents=[PLATE, PLATE, PLATE], physicsClientId=c)
-        right = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.6 * h, PLATE, 0.6 * h],
-                                       collisionFramePosition=[0, PLATE, 0], physicsClientId=c)
         self.bodies = {}
         for m in self.ids:
-            f = np.asarray(frames[m], dtype=float)
+            f = np.asarray(frames[m], dtype=float) + _translation(0, 0, WHEEL_PROTRUSION) - np.eye(4)  # on the wheels
             body = p.createMultiBody(
                 baseMass=model.mass - 4 * LINK_MASS, baseCollisionShapeIndex=shell,
                 basePosition=f[:3, 3].tolist(), baseOrientation=_quaternion(f[:3, :3]),
-                linkMasses=[LINK_MASS] * 4, linkCollisionShapeIndices=[side, right, inner, top],
+                linkMasses=[LINK_MASS] * 4, linkCollisionShapeIndices=[left, right, inner, top],
                 linkVisualShapeIndices=[-1] * 4,
                 linkPositions=[[0, h, 0], [0, -h, 0], [0, 0, 0], [h, 0, 0]], linkOrientations=[[0, 0, 0, 1]] * 4,
                 linkInertialFramePositions=[[0, 0, 0]] * 4, linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4,
@@ -229,7 +240,13 @@ class ArticulatedWorld:
                                  physicsClientId=c)
             p.changeDynamics(body, _TILT, jointLowerLimit=-TILT_LIMIT, jointUpperLimit=TILT_LIMIT,
                              physicsClientId=c)
+            for link in (_BASE, _TILT, _PAN):
+                p.setCollisionFilterGroupMask(body, link, _SHELLS, _SHELLS | _FLOOR, physicsClientId=c)
+            for link in (_LEFT, _RIGHT):  # the wheels' rims stand out: they touch the floor only
+                p.setCollisionFilterGroupMask(body, link, _WHEELS, _FLOOR, physicsClientId=c)
         self.targets = {(m, d): 0.0 for m in self.ids for d in _DOFS}
+        held = {(x, f) for conn in topology.connections for x, f in ((conn.a, conn.face_a), (conn.b, conn.face_b))}
+        self.free = {(m, d) for m in self.ids for d in (Dof.LEFT, Dof.RIGHT) if (m, d.face) not in held}
         for m in self.ids:
             self._command(m)
         mate = _quaternion(mate_transform()[:3, :3])
@@ -280,11 +297,16 @@ class ArticulatedWorld:
         dof = Dof(dof)
         if dof is Dof.TILT:
             angle = min(max(float(angle), -TILT_LIMIT), TILT_LIMIT)
+        self.free.discard((module, dof))  # commanded: its motor holds it
         self.targets[(module, dof)] = float(angle)
         self._command(module, dof)
 
     def _command(self, module, dof: Dof | None = None) -> None:
         for d in (dof,) if dof is not None else _DOFS:
+            if (module, d) in self.free:  # a wheel on the floor: rolls freely
+                p.setJointMotorControl2(self.bodies[module], _JOINT_OF_DOF[d], p.VELOCITY_CONTROL, targetVelocity=0.0,
+                                        force=0.0, physicsClientId=self._client)
+                continue
             p.setJointMotorControl2(self.bodies[module], _JOINT_OF_DOF[d], p.POSITION_CONTROL,
                                     targetPosition=self.targets[(module, d)], targetVelocity=0.0,
                                     force=self.model.torque_limit(d), positionGain=POSITION_GAIN,
