@@ -160,7 +160,7 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
 
 @click.command()
 @click.argument("run_file", metavar="RUN.mcap|results.csv", type=click.Path(dir_okay=False))
-@click.option("--kind", type=click.Choice(["paths", "alignment", "timeline", "scaling", "makespan"]), default=None,
+@click.option("--kind", type=click.Choice(["paths", "alignment", "timeline", "joints", "scaling", "makespan"]), default=None,
               help="For a run log: paths, every module's path (Fig. 9/14/17, the default); alignment, pose "
                    "adjustment (Fig. 12); timeline, a Gantt chart of the actions.  For results.csv of smores "
                    "batch: makespan, per instance, paper vs pipelined schedule (the default); scaling, planning "
@@ -188,7 +188,7 @@ def plot(run_file, kind, output):
         kind = kind or "paths"
         if kind in RESULT_KINDS:
             raise InputError(f"--kind {kind} draws the results.csv of smores batch, not a run log", file=run_file,
-                             field="--kind", expected="paths, alignment or timeline for a run log")
+                             field="--kind", expected="paths, alignment, timeline or joints for a run log")
         plot_run(read_run(run_file), kind, output)
     except SmoresError as err:  # what the figure lacks is the input's fault: name the path given
         raise err.located(file=run_file) from None

@@ -39,12 +39,13 @@ from matplotlib.patches import Patch, Polygon
 
 from smores_cli.core import InputError, id_key
 
+from .joint_plots import joint_figure
 from .output import special_file
 from .runlog import Run
 
 __all__ = ["FAIL_COLOR", "FONT_SIZE", "KINDS", "LABEL_LIMIT", "RESULT_KINDS", "counted", "plot_run", "save_png"]
 
-KINDS = ("paths", "alignment", "timeline")
+KINDS = ("paths", "alignment", "timeline", "joints")
 RESULT_KINDS = ("scaling", "makespan")
 """Figures of a ``results.csv`` of ``smores batch`` (:func:`smores_cli.io.result_plots.plot_results`)."""
 LABEL_LIMIT = 30
@@ -345,7 +346,7 @@ def _timeline(run: Run) -> Figure:
 
 # --------------------------------------------------------------------------- output
 
-_DRAW = {"paths": _paths, "alignment": _alignment, "timeline": _timeline}
+_DRAW = {"paths": _paths, "alignment": _alignment, "timeline": _timeline, "joints": joint_figure}
 
 
 def save_png(fig: Figure, out_path) -> None:
