@@ -394,6 +394,10 @@ class DeployOutcome:
     sim_time, wall_time : float
         s of simulated and of wall-clock time (trajectories and settling).
     message : str
+    tolerance : float
+        m, the largest error of a successful deploy.
+    frames : Mapping
+        ``module -> 4x4``: where every module's body ended (world frame, m).
     """
 
     deployed: bool
@@ -409,7 +413,7 @@ class DeployOutcome:
     wall_time: float
     message: str = ""
     tolerance: float = POSITION_TOLERANCE
-    extra: Mapping = field(default_factory=dict)
+    frames: Mapping = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float | None:
@@ -546,4 +550,4 @@ def _measure(world: ArticulatedWorld, unfolding, working: Mapping, tolerance: fl
         message = "not deployed: " + "; ".join(why)
     return DeployOutcome(deployed, worst, errors, peak, saturated, (pull, model.connector_pull),
                          (bending, model.connector_bending), broken, duration, sim_time, wall_time, message,
-                         tolerance)
+                         tolerance, frames)
