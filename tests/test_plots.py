@@ -115,6 +115,8 @@ def big_run(tmp_path_factory):
                 log.pose(t, m, math.cos(k) * (2 - 0.05 * i), math.sin(k) * (2 - 0.05 * i), k + 0.1 * i)
             if isinstance(m, int):
                 for i in range(10):
+                    log.joints(6 + 0.1 * i, m, {"left": 0.0, "right": 0.0, "pan": 0.0, "tilt": 0.01 * i * k},
+                               {"left": 0.0, "right": 0.0, "pan": 0.0, "tilt": 0.05 * i})
                     log.alignment(4 + 0.1 * i, m, 0.01 * k, 0.02 * math.exp(-i), 0.1 * math.exp(-i), "xy"[k % 2])
                 actions.append({"module": m, "to": m + 1, "helper": None, "start": 0.1 * k, "aligned": 4.0,
                                 "docked": 5.0 if k % 7 else None, "outcome": "docked" if k % 7 else "failed",

@@ -46,7 +46,8 @@ def write_synthetic(path, modules=MODULES, helpers=(HELPER,), duration=DURATION,
     """Write a small run (modules + helper, poses at ``rate`` Hz); returns what was written."""
     ids = list(modules) + list(helpers)
     n = round(duration * rate)
-    written = {"poses": {m: [] for m in ids}, "commands": {}, "alignment": {}, "events": [], "count": {}}
+    written = {"poses": {m: [] for m in ids}, "commands": {}, "alignment": {}, "joints": {}, "events": [],
+               "count": {}}
 
     def count(topic):
         written["count"][topic] = written["count"].get(topic, 0) + 1
@@ -71,6 +72,14 @@ def write_synthetic(path, modules=MODULES, helpers=(HELPER,), duration=DURATION,
                 log.command(t, m, *row)
                 written["commands"].setdefault(m, []).append((t, *row))
                 count(f"/modules/{m}/cmd")
+        for i, m in enumerate(modules):  # a deploy phase's joint states
+            for j in range(20):
+                t = 2.0 + j * 0.05
+                angle = {"left": 0.0, "right": 0.01 * j, "pan": 0.0, "tilt": -0.07 * j * (i + 1)}
+                torque = {"left": 0.0, "right": 0.02, "pan": 0.1, "tilt": 0.1 * j}
+                log.joints(t, m, angle, torque)
+                written["joints"].setdefault(m, []).append((t, *angle.values(), *torque.values()))
+                count(f"/modules/{m}/joints")
         for m, axis in ((2, "y"), (3, "x")):
             for j in range(20):
                 t = 3.0 + j * 0.05
@@ -207,7 +216,7 @@ def _expected_schema(topic: str) -> str:
     if topic == "/smores/events":
         return "smores.Event"
     return {"pose": "foxglove.PoseInFrame", "cmd": "smores.ModuleCommand",
-            "alignment": "smores.Alignment"}[topic.rsplit("/", 1)[1]]
+            "alignment": "smores.Alignment", "joints": "smores.JointState"}[topic.rsplit("/", 1)[1]]
 
 
 def test_every_foxglove_message_validates_against_foxglove_schemas(synthetic):
@@ -251,7 +260,8 @@ def test_embedded_foxglove_schemas_accept_the_messages_and_keep_foxglove_titles(
     summary, messages = _messages(path)
     embedded = {s.name: json.loads(s.data) for s in summary.schemas.values()}
     assert set(embedded) == {"foxglove.PoseInFrame", "foxglove.FrameTransforms", "foxglove.SceneUpdate",
-                             "foxglove.Log", "smores.ModuleCommand", "smores.Alignment", "smores.Event"}
+                             "foxglove.Log", "smores.ModuleCommand", "smores.Alignment", "smores.Event",
+                             "smores.JointState"}
     validators = {name: _validator(doc) for name, doc in embedded.items()}
     for schema, _, doc, _ in messages:
         validators[schema.name].validate(doc)
@@ -327,7 +337,7 @@ def test_summary_statistics_count_every_message(synthetic):
     assert summary.statistics.attachment_count == 2
     assert len(summary.attachment_indexes) == 2
     assert summary.statistics.channel_count == len(w["count"])  # each channel registered once
-    assert summary.statistics.schema_count == 7  # each schema registered once
+    assert summary.statistics.schema_count == 8  # each schema registered once
     assert summary.statistics.message_start_time == START_NS
     assert summary.statistics.message_end_time == START_NS + round((DURATION - 1 / RATE) * 1e9)
 
@@ -720,3 +730,28 @@ def test_damaged_mcap_never_leaks_an_mcap_exception(synthetic, tmp_path):
             list(run.events)
         except InputError as exc:
             assert exc.file == str(path)
+
+
+def test_joint_states_and_3d_frames_round_trip(synthetic, tmp_path):
+    path, w = synthetic
+    run = read_run(path)
+    assert run.topics["/modules/1/joints"] == "smores.JointState"
+    for m, rows in w["joints"].items():
+        assert np.allclose(run.joints[m], np.array(rows))  # t, left, right, pan, tilt, their torques
+    out = tmp_path / "frames.mcap"
+    turn = np.eye(4)
+    turn[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # 90 deg about y: TOP up
+    turn[:3, 3] = (0.1, 0.2, 0.12)
+    with RunLog(out, [1]) as log:
+        log.frames_3d(1.0, {1: turn}, docked={1})
+    _, messages = _messages(out)
+    (tf,) = [d for _, c, d, _ in messages if c.topic == "/tf"]
+    (scene,) = [d for _, c, d, _ in messages if c.topic == "/scene"]
+    _validator(_foxglove_schema("foxglove.FrameTransforms")).validate(tf)
+    _validator(_foxglove_schema("foxglove.SceneUpdate")).validate(scene)
+    h = math.sqrt(0.5)
+    assert tf["transforms"][0]["translation"] == {"x": 0.1, "y": 0.2, "z": 0.12}
+    assert tf["transforms"][0]["rotation"] == pytest.approx({"x": 0.0, "y": h, "z": 0.0, "w": h}, abs=1e-7)
+    cube = scene["entities"][0]["cubes"][0]
+    assert cube["pose"]["orientation"] == tf["transforms"][0]["rotation"]
+    assert scene["entities"][0]["metadata"][1] == {"key": "state", "value": "docked"}
