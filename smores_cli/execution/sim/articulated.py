@@ -116,6 +116,7 @@ _LEFT, _RIGHT, _TILT, _PAN = 0, 1, 2, 3  # link (and joint) indices
 _JOINT_OF_DOF = {Dof.LEFT: _LEFT, Dof.RIGHT: _RIGHT, Dof.TILT: _TILT, Dof.PAN: _PAN}
 _LINK_OF_FACE = {Face.TOP: _PAN, Face.LEFT: _LEFT, Face.RIGHT: _RIGHT, Face.BOTTOM: _BASE}
 _DOFS = (Dof.LEFT, Dof.RIGHT, Dof.PAN, Dof.TILT)  # the protocol's order
+_JOINTS = [_JOINT_OF_DOF[d] for d in _DOFS]
 _SHELLS, _WHEELS, _FLOOR = 1, 2, 4  # collision groups
 
 
@@ -266,9 +267,11 @@ class ArticulatedWorld:
         del mate
         self.broken: list[Breakage] = []
         self._force = {conn: np.zeros(2) for conn in self.constraints}  # filtered (pull, bending)
-        self._torque = {(m, d): 0.0 for m in self.ids for d in _DOFS}  # filtered
         self.peak_force = {conn: np.zeros(2) for conn in self.constraints}
-        self.peak_torque = {(m, d): 0.0 for m in self.ids for d in _DOFS}
+        self._row = {m: i for i, m in enumerate(self.ids)}
+        self._order = [self.bodies[m] for m in self.ids]
+        self._torque = np.zeros((len(self.ids), len(_DOFS)))  # filtered, N m, rows in ids order, columns _DOFS
+        self._peak = np.zeros_like(self._torque)
 
     # -- life cycle
 
@@ -314,11 +317,14 @@ class ArticulatedWorld:
 
     def joint_state(self, module) -> dict:
         """``Dof -> (angle rad, filtered torque N m)`` of ``module``."""
-        out = {}
-        for d in _DOFS:
-            angle = p.getJointState(self.bodies[module], _JOINT_OF_DOF[d], physicsClientId=self._client)[0]
-            out[d] = (float(angle), self._torque[(module, d)])
-        return out
+        states = p.getJointStates(self.bodies[module], _JOINTS, physicsClientId=self._client)
+        row = self._torque[self._row[module]]
+        return {d: (float(states[i][0]), float(row[i])) for i, d in enumerate(_DOFS)}
+
+    @property
+    def peak_torque(self) -> dict:
+        """``(module, Dof) -> N m``: the largest filtered torque each joint has held."""
+        return {(m, d): float(self._peak[self._row[m], i]) for m in self.ids for i, d in enumerate(_DOFS)}
 
     def frames(self) -> dict:
         """``module -> 4x4`` body pose now (world frame, metres)."""
@@ -335,11 +341,9 @@ class ArticulatedWorld:
         p.stepSimulation(physicsClientId=c)
         self._t += self.dt
         k = self.dt / (FORCE_TAU + self.dt)
-        for m, body in self.bodies.items():
-            for d in _DOFS:
-                torque = abs(p.getJointState(body, _JOINT_OF_DOF[d], physicsClientId=c)[3])
-                f = self._torque[(m, d)] = self._torque[(m, d)] + k * (torque - self._torque[(m, d)])
-                self.peak_torque[(m, d)] = max(self.peak_torque[(m, d)], f)
+        torque = np.abs([[s[3] for s in p.getJointStates(b, _JOINTS, physicsClientId=c)] for b in self._order])
+        self._torque += k * (torque - self._torque)
+        np.maximum(self._peak, self._torque, out=self._peak)
         for conn, cid in list(self.constraints.items()):
             load = self._face_load(conn, cid)
             f = self._force[conn] = self._force[conn] + k * (load - self._force[conn])
@@ -524,10 +528,11 @@ def _measure(world: ArticulatedWorld, unfolding, working: Mapping, tolerance: fl
     err = np.linalg.norm(got - expected.centres, axis=1)
     errors = {m: float(e) for m, e in zip(expected.ids, err, strict=True)}
     worst = float(err.max()) if len(err) else 0.0
+    held = world.peak_torque
     peak = {}
     for d in _DOFS:
-        peak[d.key] = (max(v for (_, dd), v in world.peak_torque.items() if dd is d), model.torque_limit(d))
-    saturated = tuple(sorted(((m, d) for (m, d), v in world.peak_torque.items()
+        peak[d.key] = (max(v for (_, dd), v in held.items() if dd is d), model.torque_limit(d))
+    saturated = tuple(sorted(((m, d) for (m, d), v in held.items()
                               if v >= SATURATION * model.torque_limit(d)), key=lambda x: (id_key(x[0]), x[1].value)))
     forces = [f for f in world.peak_force.values()] + [np.array([b.pull, b.bending]) for b in world.broken]
     pull = max((float(f[0]) for f in forces), default=0.0)
@@ -542,7 +547,7 @@ def _measure(world: ArticulatedWorld, unfolding, working: Mapping, tolerance: fl
             why.append(f"{len(broken)} connection(s) broke")
         if saturated:
             m, d = saturated[0]
-            why.append(f"the {d.value} of module {m} saturated at {world.peak_torque[(m, d)]:.2f} N m "
+            why.append(f"the {d.value} of module {m} saturated at {held[(m, d)]:.2f} N m "
                        f"(limit {model.torque_limit(d)} N m)")
         worst_m = max(errors, key=errors.get) if errors else None
         why.append(f"module {worst_m} ended {worst * 1000:.1f} mm from its working pose "
