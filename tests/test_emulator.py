@@ -168,8 +168,10 @@ def test_connector_ack_and_connection(client):
         states = [d.body for d in replies if isinstance(d.body, protocol.State)]
         assert states[-1].energised == {Face.TOP} and states[-1].connected == {Face.TOP}  # periodic States
         assert states[-1].battery > 0
-        client.send(1, protocol.Dof(3, 0.5), port)
-        last = [d.body for d in client.replies(0.05) if isinstance(d.body, protocol.State)][-1]
+        client.send(1, protocol.Dof(3, 0.5), port)  # TILT turns there at JOINT_SPEED (1 rad/s): 0.5 s
+        soon = [d.body for d in client.replies(0.05) if isinstance(d.body, protocol.State)][-1]
+        assert 0.0 <= soon.dofs[3] < 0.5
+        last = [d.body for d in client.replies(0.7) if isinstance(d.body, protocol.State)][-1]
         assert last.dofs[3] == pytest.approx(0.5)
         state = emu.stop()
     assert state["connections"] == [{"a": 1, "face_a": "TOP", "b": 2, "face_b": "TOP"}]

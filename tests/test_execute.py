@@ -321,3 +321,34 @@ def test_emulate_takes_poses_or_a_plan_not_both(tmp_path):
         r = run(args, tmp_path)
         assert r.rc == 2 and "either POSES or --plan" in r.err
         assert not (tmp_path / "f.yaml").exists()
+
+
+def test_execute_runs_a_deploy_phase_through_dof_commands_and_the_emulator_tracks_them(tmp_path):
+    """The pair assembles, then 0's TILT is ramped to 60 deg over 1 s and 1's PAN to 0.5 rad over 0.2 s
+    (faster than the joints turn: the emulator gets there at JOINT_SPEED, 1 rad/s, 0.5 s) and 1's TILT is
+    commanded past its 90 deg (clipped): every joint reports its working angle within 0.02 rad."""
+    from smores_cli.execution.joints import JOINT_SPEED
+
+    plan, doc = _pair(tmp_path)
+    doc["deploy"] = {"format": "smores.deploy/1", "duration": 1.0,
+                     "trajectories": [{"module": 0, "dof": "tilt", "samples": [[0, 0], [1.0, math.pi / 3]]},
+                                      {"module": 1, "dof": "pan", "samples": [[0, 0], [0.2, 0.5]]},
+                                      {"module": 1, "dof": "tilt", "samples": [[0, 0], [1.0, -2.0]]}],
+                     "working": {"0": {"tilt": math.pi / 3}, "1": {"pan": 0.5, "tilt": -math.pi / 2}}}
+    emu = _emulator(plan)
+    try:
+        report = execute_on_fleet(plan, doc, emu.fleet_doc, log_path=tmp_path / "run.mcap")
+    finally:
+        emu.stop()
+    assert report["success"] is True and report["deployed"] is True, report["message"]
+    assert report["deploy_joint_error_rad"] < 0.02
+    assert report["deploy_duration"] == 1.0 and report["deploy_sim_time"] > 1.0  # 1 s and the settling
+    physical = {int(t): m for t, m in doc["assignment"].items()}
+    joints = read_run(tmp_path / "run.mcap").joints
+    pan = joints[physical[1]]  # t, left, right, pan, tilt, ...
+    start = pan[0, 0]
+    reached = pan[np.argmax(pan[:, 3] >= 0.5 - 1e-3), 0] - start
+    assert reached == pytest.approx(0.5 / JOINT_SPEED, abs=0.15)  # rate-limited, not a jump
+    assert np.all(np.diff(pan[:, 3]) <= JOINT_SPEED * np.diff(pan[:, 0]) + 0.03)
+    assert np.abs(joints[physical[1]][:, 4]).max() <= math.pi / 2 + 1e-6  # TILT within +-90 deg
+    assert joints[physical[0]][-1, 4] == pytest.approx(math.pi / 3, abs=0.02)

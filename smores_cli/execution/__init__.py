@@ -7,7 +7,9 @@
 ``ideal_fleet``
     An exact fleet (Eq. 4, ideal EP-Faces) for tests and the emulator.
 ``session``
-    One logged run: the executive, the MCAP log, the report.
+    One logged run: the executive, the MCAP log, the report (and a deploy phase after the assembly).
+``joints``, ``fleet_deploy``
+    DOF angles tracking their commands (the ideal fleet, the emulator); a deploy phase through a fleet.
 ``sim``
     The PyBullet world and ``smores simulate``.
 ``link``
@@ -21,6 +23,7 @@ _NAMES = {
     "execute": "executive", "require_routes": "executive",
     "IdealFleet": "ideal_fleet",
     "run_session": "session",
+    "deploy_on_fleet": "fleet_deploy", "JointTracker": "joints",
     "simulate": "sim.simulate",
     **dict.fromkeys(["ArticulatedWorld", "DeployOutcome", "deploy"], "sim.articulated"),
     "execute_on_fleet": "link.execute", "serve": "link.emulator", "read_key": "link.protocol",

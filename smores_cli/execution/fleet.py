@@ -2,7 +2,8 @@
 
 The executive (:mod:`smores_cli.execution.executive`) runs a plan against a
 :class:`Fleet`, and only against it: poses come in (a motion-capture feed),
-wheel velocities and connector commands go out.  The PyBullet simulation
+wheel velocities and connector commands go out (and, in a deploy phase, DOF
+positions: :mod:`smores_cli.execution.fleet_deploy`).  The PyBullet simulation
 (:mod:`smores_cli.execution.sim.world`) and the UDP hardware link are two backends of
 the same interface, so a plan that runs in one runs unchanged in the other.
 
@@ -102,6 +103,13 @@ class Fleet(Protocol):
 
     def connections(self) -> set:
         """Connections the world holds now, each as :func:`connection_key`."""
+
+    def set_joint(self, module, dof, angle: float) -> None:
+        """Command a DOF (:class:`smores_cli.core.Dof`) to ``angle`` rad (a deploy phase; TILT within +-90 deg).
+        Only a fleet that runs deploy phases needs it (the ideal and UDP fleets)."""
+
+    def joint_angles(self) -> dict:
+        """``id -> (left, right, pan, tilt)``: the DOF angles last reported, rad (with :meth:`set_joint`)."""
 
     def step(self, dt: float) -> None:
         """Let ``dt`` seconds pass (simulate them, or wait for them on hardware)."""

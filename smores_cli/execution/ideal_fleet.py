@@ -24,6 +24,7 @@ import numpy as np
 from smores_cli.core import Face, compose, connection_key, id_key, relative, wrap_angle
 
 from .fleet import MocapSample
+from .joints import JointTracker
 
 __all__ = ["ACCEPT_ANGLE", "ACCEPT_NORMAL", "ACCEPT_PARALLEL", "IdealFleet", "mates"]
 
@@ -101,6 +102,7 @@ class IdealFleet:
         self._next_mocap = 0.0
         self._seen = None  # (time, (n, 3) poses seen by the motion capture)
         self._samples: dict | None = None  # built from _seen when asked for
+        self.joints = JointTracker(self._ids)  # PAN and TILT (and wheel angles when set): docs/joints.md
         self._sample()
 
     # -- Fleet --------------------------------------------------------------------------------------------
@@ -137,7 +139,16 @@ class IdealFleet:
     def connections(self) -> set:
         return set(self.held)
 
+    def set_joint(self, module, dof, angle: float) -> None:
+        """Command a DOF's angle (rad): it turns there at :data:`~smores_cli.execution.joints.JOINT_SPEED`."""
+        self.joints.command(module, dof, angle)
+
+    def joint_angles(self) -> dict:
+        """``id -> (left, right, pan, tilt)`` now, rad."""
+        return {e: self.joints.angles(e) for e in self._ids}
+
     def step(self, dt: float) -> None:
+        self.joints.step(dt)
         n = max(1, round(dt / 0.005))
         for _ in range(n):
             self._integrate(dt / n)

@@ -90,25 +90,34 @@ def read_deploy_phase(plan_doc: dict) -> DeployPhase | None:
 
 
 def deploy_report_fields(outcome) -> dict:
-    """What a ``smores.report/1`` gains from a deploy phase's outcome (a ``DeployOutcome``): N, N m, m, s."""
+    """What a ``smores.report/1`` gains from a deploy phase's outcome: N, N m, m, rad, s.
+
+    ``outcome`` is a ``DeployOutcome`` of the articulated world (``smores simulate``: the pose error, the peak
+    loads) or a ``FleetDeployOutcome`` (``smores execute``: the joint angles the modules report).
+    """
     def r(x):
         return round(float(x), 6)
     rtf = outcome.realtime_factor
-    return {
-        "deployed": bool(outcome.deployed),
-        "deploy_message": outcome.message,
-        "deploy_error_m": r(outcome.final_error),
-        "peak_joint_torque": {k: {"peak": r(v), "limit": r(lim)} for k, (v, lim) in outcome.peak_torque.items()},
-        "saturated_joints": [{"module": m, "dof": d.value} for m, d in outcome.saturated],
-        "peak_connector_force": {"peak": r(outcome.peak_connector_force[0]),
-                                 "limit": r(outcome.peak_connector_force[1])},
-        "peak_connector_bending": {"peak": r(outcome.peak_connector_bending[0]),
-                                   "limit": r(outcome.peak_connector_bending[1])},
-        "broken_connections": [{"a": b.connection.a, "face_a": b.connection.face_a.value, "b": b.connection.b,
-                                "face_b": b.connection.face_b.value, "t": r(b.t), "pull": r(b.pull),
-                                "bending": r(b.bending)} for b in outcome.broken],
+    out = {"deployed": bool(outcome.deployed), "deploy_message": outcome.message}
+    if hasattr(outcome, "peak_torque"):
+        out.update({
+            "deploy_error_m": r(outcome.final_error),
+            "peak_joint_torque": {k: {"peak": r(v), "limit": r(lim)} for k, (v, lim) in outcome.peak_torque.items()},
+            "saturated_joints": [{"module": m, "dof": d.value} for m, d in outcome.saturated],
+            "peak_connector_force": {"peak": r(outcome.peak_connector_force[0]),
+                                     "limit": r(outcome.peak_connector_force[1])},
+            "peak_connector_bending": {"peak": r(outcome.peak_connector_bending[0]),
+                                       "limit": r(outcome.peak_connector_bending[1])},
+            "broken_connections": [{"a": b.connection.a, "face_a": b.connection.face_a.value, "b": b.connection.b,
+                                    "face_b": b.connection.face_b.value, "t": r(b.t), "pull": r(b.pull),
+                                    "bending": r(b.bending)} for b in outcome.broken],
+        })
+    else:
+        out["deploy_joint_error_rad"] = r(outcome.joint_error) if math.isfinite(outcome.joint_error) else None
+    out.update({
         "deploy_duration": r(outcome.duration),
         "deploy_sim_time": r(outcome.sim_time),
         "deploy_wall_time": round(outcome.wall_time, 3),
         "deploy_realtime_factor": None if rtf is None else round(rtf, 2),
-    }
+    })
+    return out

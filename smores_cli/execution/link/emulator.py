@@ -34,7 +34,10 @@ heard from.
 (after the fleet's speed limits) integrated over emulator time - the wheels
 turn as commanded even when the module is held in a structure - and a
 ``Dof`` command on index 0 or 1 sets (re-zeroes) that wheel's angle; PAN and
-TILT report the last position commanded (0 at the start).
+TILT turn toward the last position commanded at
+:data:`~smores_cli.execution.joints.JOINT_SPEED` (TILT's command clipped to
++-90 deg; 0 at the start) and report where they are
+(:class:`~smores_cli.execution.joints.JointTracker`).
 ``State.energised``/``connected`` are the module's energised faces and the
 faces in ``IdealFleet.connections()``; ``battery`` is a constant
 :data:`BATTERY` volts; ``last_seq`` is the highest sequence number accepted
@@ -95,7 +98,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from smores_cli.core import ExecutionError, Face, id_key
+from smores_cli.core import Dof, ExecutionError, Face, id_key
 from smores_cli.io import write_text
 
 from ..fleet import WHEEL_BASE, WHEEL_RADIUS
@@ -481,7 +484,10 @@ class Emulator:
                 self._dropped["bad-value"] += 1
                 return
             mod.host = sender
-            mod.dofs[index] = position
+            if index < 2:  # a wheel: re-zeroed
+                mod.dofs[index] = position
+            else:  # PAN, TILT: turn there at the joints' speed, TILT within +-90 deg
+                self.fleet.set_joint(mod.id, Dof(protocol.DOF_NAMES[index]), position)
             self._report(mod, sender, now)
         elif isinstance(body, protocol.Heartbeat):
             mod.host = sender
@@ -493,6 +499,7 @@ class Emulator:
         connected = frozenset({Face(c[1]) for c in held if c[0] == mod.id} | {Face(c[3]) for c in held
                                                                                if c[2] == mod.id})
         energised = frozenset(Face(f) for e, f in self.fleet.on if e == mod.id)
+        mod.dofs[2:] = self.fleet.joints.angles(mod.id)[2:]
         state = protocol.State(tuple(float(d) for d in mod.dofs), energised, connected, BATTERY, mod.last_seq)
         self._send(mod, state, addr)
         mod.last_state = now

@@ -16,6 +16,10 @@ execute`` has stopped the modules, finalised the log and exited within 5 s of
 its launch when the fleet does not come up (it waits at least
 :data:`~smores_cli.execution.link.udp_fleet.MIN_START_WAIT` once its socket
 is open), and at once on a module that answered and fell silent.
+
+A plan with a deploy phase (its ``deploy`` key) then stands up: every joint is commanded along its trajectory
+through the fleet (``protocol.Dof``, :mod:`smores_cli.execution.fleet_deploy`) and the report gains whether
+each reached its working angle.
 """
 
 from __future__ import annotations
@@ -24,10 +28,11 @@ import os
 import time
 
 from smores_cli.core import InputError, id_key
-from smores_cli.io import read_initial_connections
+from smores_cli.io import deploy_report_fields, read_deploy_phase, read_initial_connections
 
 from ..executive import require_routes
 from ..fleet import start_poses
+from ..fleet_deploy import deploy_on_fleet
 from ..session import run_session
 
 __all__ = ["START_TIMEOUT", "execute_on_fleet", "process_started"]
@@ -90,10 +95,24 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         started = process_started()
         if started is None or time.monotonic() - started >= START_TIMEOUT:
             started = time.monotonic()
+    phase = read_deploy_phase(plan_doc)
     fleet = UdpFleet(fleet_doc, key=key, module_width=width, start_timeout=START_TIMEOUT, start_since=started)
+
+    def deploy(log, t0):  # the deploy phase through the fleet: DOF position commands (fleet_deploy)
+        fields = deploy_report_fields(deploy_on_fleet(fleet, phase.trajectories, phase.duration, phase.working,
+                                                      mapping=plan.assignment.mapping, log=log))
+        fields["success"] = fields["deployed"]
+        if not fields["deployed"]:
+            fields["message"] = fields["deploy_message"]
+        return fields
+
     try:
-        return run_session(plan, plan_doc, fleet, world="udp", log_path=log_path, max_time=max_time,
-                           progress=progress, initial=initial, undock=undock, start=fleet.start)
+        report = run_session(plan, plan_doc, fleet, world="udp", log_path=log_path, max_time=max_time,
+                             progress=progress, initial=initial, undock=undock, start=fleet.start,
+                             then=None if phase is None else deploy)
+        if phase is not None:
+            report.setdefault("deployed", False)  # the assembly failed: no deploy
+        return report
     finally:
         fleet.stop()
         fleet.close()

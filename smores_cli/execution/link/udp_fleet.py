@@ -67,7 +67,7 @@ import time as wallclock
 from collections import Counter, deque
 from dataclasses import dataclass, field
 
-from smores_cli.core import ExecutionError, Face, InputError, connection_key, id_key
+from smores_cli.core import Dof, ExecutionError, Face, InputError, connection_key, id_key
 
 from ..fleet import MocapSample, wheel_speeds
 from . import protocol
@@ -238,6 +238,7 @@ class UdpFleet:
         self._heard = {m: deque(maxlen=LOSS_WINDOW) for m in self._ids}  # id -> latest seqs accepted from it
         self._poses: dict = {}  # id -> (x, y, theta, monotonic arrival)
         self._pending: dict = {}  # (id, Face) -> _Pending
+        self._joints: dict = {}  # (id, DOF index) -> the PAN/TILT position last commanded, rad
         self._sock = None
         self._started = False
         self._t0 = wallclock.monotonic()
@@ -276,6 +277,23 @@ class UdpFleet:
         pending = self._pending[(module, face)] = _Pending(bool(on), now)
         if self._sock is not None:
             self._send_connector(module, face, pending, now)
+
+    def set_joint(self, module, dof, angle: float) -> None:
+        """Command a DOF's position (rad, ``protocol.Dof``): sent now and, for PAN and TILT, again with every step
+        (a lost datagram is made good by the next); a wheel's (re-zeroing it) only now."""
+        if module not in self._cmd:
+            raise KeyError(module)
+        index, angle = protocol.DOF_NAMES.index(Dof(dof).value), float(angle)
+        if not math.isfinite(angle):
+            raise ValueError(f"non-finite joint angle {angle} for module {module}")
+        if index >= 2:
+            self._joints[(module, index)] = angle
+        if self._sock is not None:
+            self._send(module, protocol.Dof(index, angle))
+
+    def joint_angles(self) -> dict:
+        """``id -> (left, right, pan, tilt)``: the DOF angles of every module's latest State, rad."""
+        return {m: tuple(s.dofs) for m, (s, _) in self._states.items()}
 
     def connections(self) -> set:
         """Connections as :func:`~smores_cli.execution.fleet.connection_key`: reported faces, paired by motion capture."""
@@ -429,6 +447,8 @@ class UdpFleet:
         for m in self._ids:
             w = wheel_speeds(*self._cmd[m])
             self._send(m, protocol.Wheel(w.left, w.right))
+        for (m, index), angle in self._joints.items():
+            self._send(m, protocol.Dof(index, angle))
         self._last_wheels = now
 
     def _send_connector(self, module, face, pending: _Pending, now):
