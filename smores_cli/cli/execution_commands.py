@@ -162,7 +162,8 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
 @click.argument("run_file", metavar="RUN.mcap|results.csv", type=click.Path(dir_okay=False))
 @click.option("--kind", type=click.Choice(["paths", "alignment", "timeline", "joints", "scaling", "makespan"]), default=None,
               help="For a run log: paths, every module's path (Fig. 9/14/17, the default); alignment, pose "
-                   "adjustment (Fig. 12); timeline, a Gantt chart of the actions.  For results.csv of smores "
+                   "adjustment (Fig. 12); timeline, a Gantt chart of the actions; joints, a deploy phase's joint "
+                   "angles and torques.  For results.csv of smores "
                    "batch: makespan, per instance, paper vs pipelined schedule (the default); scaling, planning "
                    "time vs modules, log-log, with fitted slopes.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), required=True,

@@ -19,7 +19,7 @@ __all__ = ["joint_figure"]
 
 _DOFS = (Dof.LEFT, Dof.RIGHT, Dof.PAN, Dof.TILT)  # the logged columns' order
 _STYLES = {Dof.LEFT: ":", Dof.RIGHT: "-.", Dof.PAN: "--", Dof.TILT: "-"}
-_MOVED = 1e-3  # rad: a joint that moved less than this is left out
+_MOVED = 0.01  # rad: a joint that moved less than this (a held joint giving a little) is left out
 _HELD = 0.01  # N m: ... and a wheel that held less than this torque (it rolled freely on the floor)
 
 
