@@ -5,32 +5,35 @@ gravity, the floor implicit.  Standing a robot up needs the module's joints,
 its weight and the floor, so the deploy phase runs in this second world
 (``docs/joints.md``, "Executed"):
 
-* every module is a PyBullet multibody: its body (the base, an 80 mm box,
-  :data:`~smores_cli.core.SMORES_EP`'s mass less its four links) and four
-  revolute joints at the axes and pivots of :mod:`smores_cli.core.dofs`
-  (Sec. 3): LEFT and RIGHT (+y through the face centres at ``(0, +-w/2, 0)``,
-  the wheels), TILT (-y through the centre, limited to +-90 deg) carrying
-  PAN (+x of the tilted carrier, at ``w/2`` out), which carries the TOP face;
-  BOTTOM is the body's.  Each link is a thin EP-Face plate of
-  :data:`LINK_MASS`, so a face frame of the model is a fixed frame on one
-  link (:data:`_LINK_OF_FACE`);
+* every module is a PyBullet multibody: its body (the base,
+  :data:`~smores_cli.core.SMORES_EP`'s mass less its four links of
+  :data:`LINK_MASS`) and four revolute joints at the axes and pivots of
+  :mod:`smores_cli.core.dofs` (Sec. 3): LEFT and RIGHT (+y through the face
+  centres at ``(0, +-w/2, 0)``, the wheels), TILT (-y through the centre,
+  limited to +-90 deg) carrying PAN (+x of the tilted carrier, at ``w/2``
+  out), which carries the TOP face; BOTTOM is the body's.  A face frame of the
+  model is a fixed frame on one link (:data:`_LINK_OF_FACE`,
+  :func:`_face_in_link`);
 * gravity (``SMORES_EP.gravity``) and a floor plane at z = 0, friction
-  :data:`MU` with the shells;
+  :data:`MU`; a module stands on its wheels, cylinders of radius ``w/2 +``
+  :data:`WHEEL_PROTRUSION` about the axle that touch the floor only, and its
+  shell is a cylinder about the axle :data:`SHELL_RELIEF` inside the cube
+  (the hardware's body is rounded about the TILT axis, Fig. 1), which
+  collides with the floor and with every module it is not connected to;
 * every joint motor in position control, its force the model's torque limit
   (``setJointMotorControl2(..., POSITION_CONTROL, force=limit)``): a joint
-  that cannot hold its load is held at the limit and gives way;
+  that cannot hold its load is held at the limit and gives way; a wheel whose
+  face holds no connection and that is not commanded is free (it rolls);
 * a connection is a fixed constraint (``createConstraint(JOINT_FIXED)``)
   that mates the two faces exactly (``T_a F(c) R_z(pi) = T_b F(c')``, as
-  :func:`~smores_cli.core.forward_kinematics`); its force and moment
-  (``getConstraintState``), low-passed over :data:`FORCE_TAU`, are resolved
-  at the parent's face into pull (tension along the normal) and bending (the
-  moment about an axis in the face) and the connection *breaks* (is removed,
-  and reported) when either exceeds the EP-Face's limit
-  (``SMORES_EP.connector_pull``, 90 N; ``connector_bending``, 1.8 N m), the
-  rule :mod:`smores_cli.core.statics` checks statically;
-* connected modules do not collide with each other (their faces are joined;
-  the hardware's body is rounded about the TILT axis), every other pair of
-  shells does, as does every shell with the floor.
+  :func:`~smores_cli.core.forward_kinematics`); its force and moment on the
+  parent (``getConstraintState``, world frame), low-passed over
+  :data:`FORCE_TAU`, are resolved at the parent's face into pull (tension
+  along the normal) and bending (the moment about an axis in the face) and
+  the connection *breaks* (is removed, and reported) when either exceeds the
+  EP-Face's limit (``SMORES_EP.connector_pull``, 90 N; ``connector_bending``,
+  1.8 N m), the rule :mod:`smores_cli.core.statics` checks statically;
+  connected modules do not collide with each other.
 
 :func:`deploy` builds the assembled flat structure (every connection of the
 topology made, the modules where the plan's targets put them, or at the
@@ -61,7 +64,7 @@ from smores_cli.core import (
     mate_transform,
 )
 
-from .world import p
+from .world import PyBulletWorld, p
 
 __all__ = [
     "CONTROL_HZ",
@@ -77,7 +80,8 @@ __all__ = [
 ]
 
 LINK_MASS = 0.05
-"""kg of each of a module's four links (a face plate); the body has the rest of the module's mass."""
+"""kg of each of a module's four links; the body has the rest of the module's mass (with much lighter links
+PyBullet's iterative solver lets the connector constraints sag by degrees under load)."""
 PLATE = 0.002
 """m, half the thickness of the TOP face's plate (inside the shell)."""
 WHEEL_WIDTH = 0.01
@@ -204,7 +208,7 @@ class ArticulatedWorld:
         self.ids = sorted(topology.modules, key=id_key)
         self.dt = 1.0 / float(physics_hz)
         self._t = 0.0
-        self._client = c = p.connect(p.GUI if gui else p.DIRECT)
+        self._client = c = PyBulletWorld._connect(gui)  # the same viewer rule as the assembly world
         p.setGravity(0, 0, -model.gravity, physicsClientId=c)
         p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=SOLVER_ITERATIONS,
                                     deterministicOverlappingPairs=1, physicsClientId=c)
