@@ -211,3 +211,11 @@ def test_plotting_joints_of_a_log_without_a_deploy_phase_is_one_clear_error(tmp_
     r = run(["plot", "plain.mcap", "--kind", "joints", "-o", "j.png"], tmp_path)
     assert r.rc == 1 and not (tmp_path / "j.png").exists()
     assert len(r.err.strip().splitlines()) == 1 and "no deploy phase" in r.err
+
+
+def test_the_same_deploy_gives_the_same_poses_to_the_last_bit():
+    trajectories = {(0, Dof.TILT): np.array([[0.0, 0.0], [0.5, math.pi / 6]])}
+    a, b = (deploy(_arm(), trajectories, 0.5, settle=0.2) for _ in range(2))
+    for m in a.frames:
+        assert np.array_equal(a.frames[m], b.frames[m])
+    assert a.peak_torque == b.peak_torque and a.final_error == b.final_error

@@ -106,8 +106,8 @@ POSITION_GAIN, VELOCITY_GAIN = 0.3, 1.0
 FORCE_TAU = 0.05
 """s, time constant of the low-pass filter on connector forces and joint torques (the solver's impulses are noisy
 from step to step; a magnet lets go of a sustained pull, not of one step's spike)."""
-CONSTRAINT_FORCE, CONSTRAINT_ERP = 1e4, 0.8
-"""A connector constraint's force cap (far above any EP-Face limit: the break rule is ours) and error reduction."""
+CONSTRAINT_FORCE = 1e4
+"""N, a connector constraint's force cap: far above any EP-Face limit (the break rule is :meth:`ArticulatedWorld.step`'s)."""
 SETTLE_TIME = 2.0
 """Simulated seconds the structure rests, joints at their working angles, before it is measured."""
 POSITION_TOLERANCE = 0.01
@@ -254,7 +254,6 @@ class ArticulatedWorld:
         self.free = {(m, d) for m in self.ids for d in (Dof.LEFT, Dof.RIGHT) if (m, d.face) not in held}
         for m in self.ids:
             self._command(m)
-        mate = _quaternion(mate_transform()[:3, :3])
         self.constraints = {}
         for conn in topology.connections:
             fa, fb = _face_in_link(conn.face_a, w), _face_in_link(conn.face_b, w)
@@ -263,12 +262,11 @@ class ArticulatedWorld:
                                      _LINK_OF_FACE[conn.face_b], p.JOINT_FIXED, [0, 0, 0], fa[:3, 3].tolist(),
                                      fb[:3, 3].tolist(), _quaternion(ra), _quaternion(fb[:3, :3]),
                                      physicsClientId=c)
-            p.changeConstraint(cid, maxForce=CONSTRAINT_FORCE, erp=CONSTRAINT_ERP, physicsClientId=c)
+            p.changeConstraint(cid, maxForce=CONSTRAINT_FORCE, physicsClientId=c)
             self.constraints[conn] = cid
             for la in (_BASE, _LEFT, _RIGHT, _TILT, _PAN):
                 for lb in (_BASE, _LEFT, _RIGHT, _TILT, _PAN):
                     p.setCollisionFilterPair(self.bodies[conn.a], self.bodies[conn.b], la, lb, 0, physicsClientId=c)
-        del mate
         self.broken: list[Breakage] = []
         self._force = {conn: np.zeros(2) for conn in self.constraints}  # filtered (pull, bending)
         self.peak_force = {conn: np.zeros(2) for conn in self.constraints}
