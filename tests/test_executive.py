@@ -239,3 +239,32 @@ def test_a_pose_adjustment_that_takes_long_is_logged_whole_and_converges(tmp_pat
     assert abs(a[-1, 2]) <= 0.003 and abs(a[-1, 3]) <= 0.02  # ... and brought back by Eq. 6
     aligned = [e["t"] for e in run.events if e["kind"] == "aligned" and e["module"] == 3]
     assert aligned == [pytest.approx(a[-1, 0], abs=1e-6)]
+
+
+def test_a_waiting_approach_leans_on_the_face_even_when_a_noisy_pose_puts_it_past_its_goal():
+    """Seen in 100-module runs with 2 mm of motion-capture noise: a helper's pickup goal, worked out from
+    one noisy pose of the module, fell a few millimetres short of contact; the push's direction was taken
+    from the pose, so a sample 1 mm past the goal turned the push round and the helper dithered short of
+    the connectors' 4 mm until its retries ran out.  The direction is now fixed by the approach (from its
+    staging point), and after a re-approach reaches its goal it leans on as the first approach does."""
+    from types import SimpleNamespace
+
+    from smores_cli.core.model import Kinematics
+    from smores_cli.execution.executive import _Runner
+
+    kin = Kinematics()
+    clock = SimpleNamespace(now=100.0)
+    runner = SimpleNamespace(kin=kin, fleet=SimpleNamespace(time=lambda: clock.now))
+    runner._span = lambda st: _Runner._span(runner, st)
+    goal = np.array([0.5, 0.2, math.pi / 2])  # approached along +y, forwards
+    stage = np.array([0.5, 0.1, math.pi / 2])
+    past = (0.5, 0.201, math.pi / 2)  # measured 1 mm beyond the goal
+    wait = {"mode": "wait", "goal": goal, "sign": 1.0}
+    v, _ = _Runner._approach_ref(runner, "H0", wait, past, push=True)
+    assert v == pytest.approx(0.2 * kin.approach_speed)  # still pressing forwards, at the lean speed
+    again = {"mode": "again", "goal": goal, "stage": stage, "since": 0.0, "sign": 1.0}  # long since at goal
+    v, _ = _Runner._approach_ref(runner, "H0", again, past)
+    assert v == pytest.approx(0.2 * kin.approach_speed)
+    backwards = {"mode": "wait", "goal": goal, "sign": -1.0}  # a BOTTOM-first approach leans backwards
+    v, _ = _Runner._approach_ref(runner, "H0", backwards, (0.5, 0.199, math.pi / 2), push=True)
+    assert v == pytest.approx(-0.2 * kin.approach_speed)

@@ -112,6 +112,12 @@ class Outcome:
     final_poses: dict = field(default_factory=dict)
 
 
+def _lead(start, goal) -> float:
+    """+1 if driving from ``start`` to ``goal`` (x, y, theta) is forwards along the goal's heading, else -1."""
+    c, s = math.cos(goal[2]), math.sin(goal[2])
+    return 1.0 if c * (goal[0] - start[0]) + s * (goal[1] - start[1]) >= 0 else -1.0
+
+
 def require_routes(plan: Plan) -> None:
     """Raise :class:`InputError` unless ``plan`` has routes and a schedule to execute."""
     if plan.choreography is None:
@@ -311,9 +317,19 @@ class _Runner:
         if key in self.fleet.connections():
             self._connected(who, m, what)
             return True
+        goal = self._goal(who, m)
         self.busy[who] = {"mode": "wait", "m": m, "since": self.fleet.time(), "key": key, "what": what,
-                          "goal": self._goal(who, m)}
+                          "goal": goal, "sign": _lead(self._stage(who, m), goal)}
         return True
+
+    def _stage(self, who, m):
+        """Where ``who``'s approach for action ``m`` starts (x, y, theta), in its current frame: the module's
+        staging point, or the helper's point one cell from the module."""
+        s = self.sched[m]
+        t_stage = s.pickup - self.kin.dock_time - self.kin.cell / self.kin.approach_speed if who != m \
+            else s.approach
+        r = reference(self.routes[who], t_stage)
+        return self._moved(who, (r.x, r.y, r.theta))
 
     def _connected(self, who, m, what):
         rec = self.records[m]
@@ -402,17 +418,21 @@ class _Runner:
         """Keep pressing along the approach direction with the heading held (a slow push onto the face).
 
         The approach runs forwards (TOP leads) or backwards (BOTTOM leads):
-        its sign is where the goal lies along the goal's heading."""
+        its sign is where the goal lies from the approach's start along the
+        goal's heading, fixed for the manoeuvre (a noisy pose a millimetre past
+        the goal must not turn the push round).  Once at its goal (which the
+        motion capture puts a few millimetres off) it leans on, so that the
+        faces come within the connectors' 4 mm."""
         kin = self.kin
         goal = st["goal"]
-        start = st["stage"] if st["mode"] == "again" else pose
-        c, s = math.cos(goal[2]), math.sin(goal[2])
-        sign = 1.0 if c * (goal[0] - start[0]) + s * (goal[1] - start[1]) >= 0 else -1.0
+        sign = st.get("sign") or _lead(st["stage"] if st["mode"] == "again" else pose, goal)
         if st["mode"] == "again":
+            start = st["stage"]
             frac = min(1.0, (self.fleet.time() - st["since"]) * kin.approach_speed / self._span(st))
             x = start[0] + frac * (goal[0] - start[0])
             y = start[1] + frac * (goal[1] - start[1])
             ref = Reference(x, y, goal[2], sign * kin.approach_speed if frac < 1 else 0.0, 0.0)
+            push = push or frac >= 1
         else:
             ref = Reference(goal[0], goal[1], goal[2], 0.0, 0.0)
         v, om = track(pose, ref)
@@ -433,17 +453,15 @@ class _Runner:
             self.busy.pop(who, None)
             return 0.0, 0.0
         self._event("retry", who, f"retry {rec.retries}: {who} for module {m}: {why}", level=3)
-        s = self.sched[m]
         a = self.actions[m]
         helper = who != m
-        t_stage = s.pickup - self.kin.dock_time - self.kin.cell / self.kin.approach_speed if helper else s.approach
-        r = reference(self.routes[who], t_stage)
-        stage = self._moved(who, (r.x, r.y, r.theta))
+        stage, goal = self._stage(who, m), self._goal(who, m)
         key = connection_key(who, Face.TOP, m, a.face.opposite) if helper else \
             connection_key(m, a.face, a.to, a.to_face)
         self.busy[who] = {"mode": "back", "m": m, "since": self.fleet.time(), "stage": stage,
-                          "goal": self._goal(who, m), "axis": self._axis(who, m), "ok": 0, "key": key,
-                          "what": "pickup" if helper else "docked", "then": "again" if again else None}
+                          "goal": goal, "axis": self._axis(who, m), "ok": 0, "key": key,
+                          "what": "pickup" if helper else "docked", "then": "again" if again else None,
+                          "sign": _lead(stage, goal)}
         return 0.0, 0.0
 
     # -- the loop -----------------------------------------------------------------------------------------
