@@ -50,7 +50,8 @@ _NAMES = {
                      "ground_reactions", "support_margin", "settle", "housings", "floor_contacts", "below_floor", "clamp_at",
                      "JointLoad", "ConnectionLoad", "Collision", "load_ratio", "overload_text",
                      "COLLISION_TOLERANCE", "CONTACT_TOLERANCE"], "statics"),
-    **dict.fromkeys(["Deployment", "JOINT_SPEED", "STEP", "angles_at", "moving_joints", "plan_deployment",
+    **dict.fromkeys(["Deployment", "JOINT_SPEED", "STEP", "angles_at", "joint_angles_at", "moving_joints",
+                     "plan_deployment",
                      "posture_problem", "stagings"], "deployment"),
 }
 __all__ = sorted(_NAMES)

@@ -47,8 +47,8 @@ from .errors import PlanningError
 from .model import id_key
 from .statics import overload_text, working_pose
 
-__all__ = ["JOINT_SPEED", "STEP", "Deployment", "angles_at", "moving_joints", "plan_deployment", "posture_problem",
-           "stagings"]
+__all__ = ["JOINT_SPEED", "STEP", "Deployment", "angles_at", "joint_angles_at", "moving_joints", "plan_deployment",
+           "posture_problem", "stagings"]
 
 JOINT_SPEED = 0.5
 """Default joint speed limit, rad/s (every DOF; an assumption, module docstring)."""
@@ -95,9 +95,16 @@ def angles_at(deployment: Deployment, t: float) -> dict:
         ``module -> JointAngles`` for the modules of ``working`` and of the trajectories.
     """
     values = {m: {} for m in deployment.working}
-    for (m, dof), rows in deployment.trajectories.items():
-        values.setdefault(m, {})[Dof(dof).key] = float(np.interp(t, rows[:, 0], rows[:, 1]))
+    for (m, dof), angle in joint_angles_at(deployment.trajectories, t).items():
+        values.setdefault(m, {})[dof.key] = angle
     return {m: JointAngles(**v) for m, v in values.items()}
+
+
+def joint_angles_at(trajectories, t: float) -> dict:
+    """``(module, Dof) -> angle`` (rad) of every trajectory at ``t`` seconds of the deploy (linear between
+    rows, held after the last): what a fleet or a simulated world commands at ``t``."""
+    return {(m, Dof(dof)): float(np.interp(t, rows[:, 0], rows[:, 1]))
+            for (m, dof), rows in ((k, np.asarray(r, dtype=float)) for k, r in trajectories.items())}
 
 
 def moving_joints(working: Mapping) -> tuple:

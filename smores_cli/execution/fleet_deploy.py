@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smores_cli.core import Dof, id_key
+from smores_cli.core import Dof, id_key, joint_angles_at
 
 from .joints import DOF_ORDER
 
@@ -90,8 +90,8 @@ def deploy_on_fleet(fleet, trajectories: Mapping, duration: float, working: Mapp
     every = max(1, round(CONTROL_HZ / LOG_HZ))
     for i in range(steps + 1):
         t = i * dt
-        for m, d, rows in tracks:
-            fleet.set_joint(mapping.get(m, m), d, float(np.interp(t, rows[:, 0], rows[:, 1])))
+        for (m, d), angle in joint_angles_at(trajectories, t).items():
+            fleet.set_joint(mapping.get(m, m), d, angle)
         if log is not None and (i % every == 0 or i == steps):
             _log(log, fleet)
         if i < steps:

@@ -105,7 +105,7 @@ class Region:
 
     def key(self) -> tuple:
         """A hashable description of the region's shape and place (to 1 nm)."""
-        return (tuple(round(v, 9) for r in self.rects for v in r), len(self.rects),
+        return (tuple(round(v, 9) for r in self.rects for v in r),
                 tuple((tuple(np.round(np.asarray(pts, dtype=float), 9).ravel().tolist()), round(rho, 9))
                       for pts, rho in self.capsules),
                 tuple(round(v, 9) for r in self.turned for v in r))

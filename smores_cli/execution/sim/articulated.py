@@ -61,6 +61,7 @@ from smores_cli.core import (
     face_transform,
     forward_kinematics,
     id_key,
+    joint_angles_at,
     mate_transform,
 )
 
@@ -491,8 +492,8 @@ def deploy(source, trajectories: Mapping, duration: float, working: Mapping | No
         for i in range(total + 1):
             t = i * world.dt
             if i % every == 0:
-                for m, d, rows in tracks:
-                    world.set_joint(m, d, float(np.interp(t, rows[:, 0], rows[:, 1])))
+                for (m, d), angle in joint_angles_at(trajectories, t).items():
+                    world.set_joint(m, d, angle)
             if log is not None and (i % log_every == 0 or i == total):
                 _log(log, t0 + t, world, logged)
             if i < total:
