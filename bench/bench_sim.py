@@ -7,7 +7,10 @@ it (in process, headless; no log, or with ``--log`` the MCAP log written to a
 temporary file).  Reported per case: simulated seconds, wall seconds (from
 building the world to closing it and the log: physics, executive, log), and
 their ratio, the real-time factor.  Targets (issue 17, with the log on):
->= 30x with 9 modules, >= 10x with 100 modules.
+>= 30x with 9 modules, >= 10x with 100 modules.  ``--window 0`` runs the
+random trees to the end.  ``--engine ideal`` runs the same cases in the ideal
+fleet (exact Eq. 4 kinematics, ideal connectors; ``smores simulate --engine
+ideal``) instead of PyBullet; issue 17's target for it: >= 1x at 10,000 modules.
 
 ``--assemble`` instead runs random trees of ``--assemble-sizes`` modules (one
 helper per five, ``--seeds`` instances each) to the end, without and with
@@ -28,7 +31,7 @@ from pathlib import Path
 
 from smores_cli.execution.executive import execute
 from smores_cli.execution.fleet import start_poses
-from smores_cli.execution.sim.simulate import simulate
+from smores_cli.execution.sim.simulate import ENGINES, simulate
 from smores_cli.execution.sim.world import PyBulletWorld
 from smores_cli.experiments.floors import random_floor
 from smores_cli.experiments.generation import random_topology
@@ -39,11 +42,12 @@ from smores_cli.planning import plan
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
-def run(name: str, p, max_time: float | None, log: bool = False) -> str:
-    """One case as ``smores simulate`` runs it (``log``: with its MCAP log), as a table row."""
+def run(name: str, p, max_time: float | None, log: bool = False, engine: str = "pybullet") -> str:
+    """One case as ``smores simulate`` runs it (``log``: with its MCAP log; ``engine``: its world), as a table row."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        report = simulate(p, plan_document(p), max_time=max_time, log_path=f"{tmp}/run.mcap" if log else None)
+        report = simulate(p, plan_document(p), max_time=max_time, log_path=f"{tmp}/run.mcap" if log else None,
+                          engine=engine)
         wall = time.perf_counter() - t0
     n = len(p.assignment.floor.modules.ids)
     done = "assembled" if report["success"] else ("window" if max_time else "FAILED: " + report["message"])
@@ -93,7 +97,8 @@ def assemble(sizes: list, seeds: int, jobs: int, noises=tuple(NOISE)) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="100", help="random tree sizes")
-    parser.add_argument("--window", type=float, default=60.0, help="simulated seconds of each random tree")
+    parser.add_argument("--window", type=float, default=60.0,
+                        help="simulated seconds of each random tree (0: to the end)")
     parser.add_argument("--assemble", action="store_true", help="run random trees to the end instead")
     parser.add_argument("--assemble-sizes", default="10,20,40", help="random tree sizes for --assemble")
     parser.add_argument("--seeds", type=int, default=4, help="instances per size for --assemble")
@@ -101,6 +106,8 @@ def main(argv=None) -> int:
     parser.add_argument("--noise", choices=("both", *NOISE), default="both",
                         help="motion-capture noise for --assemble: both settings, or one")
     parser.add_argument("--log", action="store_true", help="with the MCAP log (to a temporary file)")
+    parser.add_argument("--engine", choices=ENGINES, default="pybullet",
+                        help="the simulated world, as smores simulate --engine (not with --assemble)")
     args = parser.parse_args(argv)
     if args.assemble:
         noises = tuple(NOISE) if args.noise == "both" else (args.noise,)
@@ -110,11 +117,13 @@ def main(argv=None) -> int:
     print("|---|---:|---:|---:|---:|---|")
     top, _ = load_topology(str(EXAMPLES / "holonomic-vehicle" / "topology.yaml"))
     floor, _ = load_poses(str(EXAMPLES / "holonomic-vehicle" / "poses.yaml"))
-    print(run("holonomic vehicle", plan(top, floor, routes=True), None, args.log), flush=True)
+    ideal = " (ideal)" if args.engine == "ideal" else ""
+    print(run(f"holonomic vehicle{ideal}", plan(top, floor, routes=True), None, args.log, args.engine), flush=True)
     for n in (int(s) for s in args.sizes.split(",") if s):
         print(f"bench_sim: n={n}", file=sys.stderr, flush=True)
         p = plan(random_topology(n, 0), random_floor(n, 0, helpers=max(2, -(-n // 10))), routes=True)
-        print(run(f"random tree, first {args.window:g} s", p, args.window, args.log), flush=True)
+        case = f"random tree, first {args.window:g} s" if args.window else "random tree, to the end"
+        print(run(case + ideal, p, args.window or None, args.log, args.engine), flush=True)
     return 0
 
 

@@ -160,3 +160,26 @@ def test_a_route_cursor_gives_the_references_of_the_route(rows, times):
     for t in sorted(times) + times:  # forwards, then in any order
         a, b = cursor.at(t), reference(route, t)
         assert (a.x, a.y, a.theta, a.v, a.omega) == pytest.approx((b.x, b.y, b.theta, b.v, b.omega), abs=1e-9)
+
+
+def test_a_route_cursor_knows_how_long_a_wait_lasts():
+    """Rows at 0-2-3 s stand at the start, 3-4 s drive, 4-6 s wait, 6-7 s turn, then the route has ended."""
+    route = np.array([[0, 0, 0, 0], [2, 0, 0, 0], [3, 0, 0, 0], [4, 1, 0, 0], [6, 1, 0, 0], [7, 1, 0, 1],
+                      [9, 1, 0, 1]], dtype=float)
+    cursor = RouteCursor(route)
+    expect = {-1: 3, 0: 3, 2.5: 3, 3.5: 3.5, 4: 6, 5: 6, 6.5: 6.5, 7: math.inf, 9: math.inf, 10: math.inf}
+    assert {t: cursor.still_until(t) for t in expect} == expect
+
+
+@given(st.lists(st.tuples(st.integers(0, 20), st.integers(-2, 2), st.integers(-2, 2), st.integers(-2, 2)),
+                min_size=1, max_size=10),
+       st.floats(-1, 22))
+def test_a_route_stands_still_until_its_cursor_says(rows, t):
+    route = np.array(sorted(rows), dtype=float)
+    cursor = RouteCursor(route)
+    until = cursor.still_until(t)
+    assert until >= t
+    here = reference(route, t)
+    for s in np.linspace(t, min(until, 25.0), 7)[:-1]:
+        r = reference(route, s)
+        assert (r.x, r.y, r.theta) == pytest.approx((here.x, here.y, here.theta), abs=1e-9)

@@ -8,6 +8,7 @@ import pytest
 from smores_cli.core.errors import InputError
 from smores_cli.core.geometry import Face
 from smores_cli.core.model import connection_key
+from smores_cli.execution.control import RouteCursor
 from smores_cli.execution.executive import execute
 from smores_cli.execution.fleet import start_poses
 from smores_cli.execution.ideal_fleet import IdealFleet
@@ -268,3 +269,49 @@ def test_a_waiting_approach_leans_on_the_face_even_when_a_noisy_pose_puts_it_pas
     backwards = {"mode": "wait", "goal": goal, "sign": -1.0}  # a BOTTOM-first approach leans backwards
     v, _ = _Runner._approach_ref(runner, "H0", backwards, (0.5, 0.199, math.pi / 2), push=True)
     assert v == pytest.approx(-0.2 * kin.approach_speed)
+
+
+class _Counting:
+    """An ideal fleet that counts the drive commands per entity and nudges one module once."""
+
+    def __init__(self, fleet, nudge=None):
+        self.fleet, self.drives, self.nudge, self.seen = fleet, {}, nudge, {}
+
+    def __getattr__(self, name):
+        return getattr(self.fleet, name)
+
+    def drive(self, module, v, omega):
+        self.drives[module] = self.drives.get(module, 0) + 1
+        self.fleet.drive(module, v, omega)
+
+    def step(self, dt):
+        self.fleet.step(dt)
+        if self.nudge is not None:
+            m, at, dx, look = self.nudge
+            t = self.fleet.time()
+            if abs(t - at) < 0.5 * dt:
+                pose = self.fleet.pose[m]
+                self.seen["before"] = tuple(pose)
+                pose[:2] += dx * np.array([math.cos(pose[2]), math.sin(pose[2])])  # along its heading
+            if abs(t - at - look) < 0.5 * dt:
+                self.seen["after"] = tuple(self.fleet.pose[m])
+
+
+def test_docked_and_waiting_modules_are_left_be_and_a_nudged_one_goes_back(routed):
+    """A module that stands where its route waits gets no commands until it moves on, but a nudge off its
+    place (6 mm forwards: a differential drive standing cannot go sideways) is seen within a fifth of a second
+    and driven back."""
+    p = routed["mobile-manipulator"]
+    first_dock = min(s.docked for s in p.choreography.schedule)  # the plan clock runs with the fleet's till then
+    root = p.assignment.root_module
+    waits = [(m, t) for m, r in p.choreography.routes.items() if m != root for t in np.arange(0.5, first_dock - 3.0, 0.25)
+             if RouteCursor(np.asarray(r, dtype=float)).still_until(t) > t + 3.0]
+    assert waits
+    m, at = waits[0]
+    fleet = _Counting(_fleet(p), nudge=(m, at, 0.006, 2.0))
+    outcome = execute(p, fleet)
+    _assert_assembled(p, outcome, fleet.fleet)
+    ticks = outcome.sim_time * 40
+    assert fleet.drives[root] <= ticks / 8 + 2  # docked from the start: looked at every 8th period only
+    before, after = fleet.seen["before"], fleet.seen["after"]
+    assert math.dist(before[:2], after[:2]) < 0.002  # back on its place, within the quiet tolerance

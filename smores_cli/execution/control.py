@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 K_ADJUST = (2.0, 1.0)  # Eq. 6: K = diag(2, 1) (1/s)
+_STILL = 1e-9  # m, rad: consecutive route rows this close are a wait
 _SIN_FLOOR = 0.05  # |sin theta'| used below this in Eq. 6's inverse (the law is singular at theta' = 0)
 
 
@@ -85,14 +86,38 @@ class RouteCursor:
     """:func:`reference` of one route at non-decreasing times in amortised constant time (40 Hz loops).
 
     ``at(t)`` equals ``reference(rows, t)`` for any ``t``; going back in time costs a binary search.
+    ``still_until(t)`` is how long the route stands where it is at ``t`` (a wait).
     """
 
-    __slots__ = ("_i", "_t", "_th", "_x", "_y")
+    __slots__ = ("_i", "_still", "_t", "_th", "_x", "_y")
 
     def __init__(self, rows: np.ndarray):
         rows = np.asarray(rows, dtype=float)
         self._t, self._x, self._y, self._th = (rows[:, k].tolist() for k in range(4))
         self._i = 0
+        # per segment i (rows i, i + 1): the time its wait ends (through the waits right after it), or None
+        # where it moves; a wait at the end lasts for ever (the route then stands at its end)
+        pose = rows[:, 1:4]
+        waits = (np.abs(np.diff(pose, axis=0)) <= _STILL).all(axis=1).tolist()
+        still, end = [None] * len(waits), math.inf
+        for i in range(len(waits) - 1, -1, -1):
+            end = end if waits[i] else None
+            still[i] = end
+            if end is None:
+                end = self._t[i]
+        self._still = still
+
+    def still_until(self, t: float) -> float:
+        """The time (s) until which the route stands still at its pose at ``t``; ``t`` itself where it moves
+        at ``t`` (``inf`` once it has ended).  Before the first row it stands at its start."""
+        times = self._t
+        if t >= times[-1] or len(times) == 1:
+            return math.inf
+        if t < times[0]:
+            return times[0] if self._still[0] is None else self._still[0]
+        i = bisect.bisect_right(times, t) - 1
+        end = self._still[i]
+        return t if end is None else end
 
     def at(self, t: float) -> Reference:
         times, x, y, th = self._t, self._x, self._y, self._th

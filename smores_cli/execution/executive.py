@@ -80,6 +80,12 @@ SETTLE_RATE = 0.1  # per control period: weight of a new sample in a docked modu
 FRAME_RADIUS = 0.3  # m: docked modules whose targets lie this near a module's target give its structure frame
 CONFIRM_WAIT = 2.0  # s past the planned dock before a dock counts as missed
 RETRIES = 3
+# An entity standing still where it should is left be (zero command) until its wait ends, looked at again
+# every QUIET_RECHECK control periods (0.2 s: a nudged module goes back; its command is logged again)
+QUIET_POSITION = 0.002  # m from its route's pose
+QUIET_HEADING = 0.02  # rad
+QUIET_RECHECK = 8
+POSE_LOG_FULL = 10  # every 10th pose log (0.5 s) passes every pose on
 
 
 @dataclass
@@ -165,6 +171,8 @@ class _Runner:
         self.frames: dict = {}  # action module -> its frame
         self.busy: dict = {}  # entity -> local manoeuvre state while the clock is held
         self.approaching: dict = {}  # entity -> action module, from its energise until connected (logged)
+        self.quiet: dict = {}  # entity -> plan time until which it stands still at zero command (see _command)
+        self._logged_pose: dict = {}  # entity -> the pose last passed to the log
         self.failed: str | None = None
         self.tau = 0.0
         # at equal times (the plan makes a dependency's dock end when its dependent's approach begins)
@@ -471,14 +479,22 @@ class _Runner:
         t_wall = wallclock.perf_counter()
         next_pose_log = next_scene_log = 0.0
         interrupted = False
+        tick = pose_ticks = 0
         try:
             while True:
                 now = fleet.time()
                 poses = self.poses = {e: (s.x, s.y, s.theta) for e, s in fleet.mocap().items()}
                 if self.log is not None and now >= next_pose_log - 1e-9:
+                    # a quiet entity's pose is passed on when it changed, and every POSE_LOG_FULL-th time (the
+                    # log's keep-alives); the log would skip it anyway, at a higher price
+                    full, pose_ticks = pose_ticks % POSE_LOG_FULL == 0, pose_ticks + 1
+                    quiet, logged = self.quiet, self._logged_pose
                     for e in ids:
-                        if e in poses:
-                            self.log.pose(now, e, *poses[e])
+                        q = poses.get(e)
+                        if q is None or (not full and e in quiet and logged.get(e) == q):
+                            continue
+                        logged[e] = q
+                        self.log.pose(now, e, *q)
                     self.log.transforms(now, poses)
                     next_pose_log = now + 1.0 / POSE_LOG_HZ
                 if self.log is not None and now >= next_scene_log - 1e-9:
@@ -492,7 +508,15 @@ class _Runner:
                     self._event("failure", None, "failure: " + self.failed, level=4)
                     break
                 self._advance()
-                for e in ids:
+                tick += 1
+                quiet, busy, approaching, frame = self.quiet, self.busy, self.approaching, self.frame
+                for i, e in enumerate(ids):
+                    until = quiet.get(e)
+                    if until is not None:  # standing still at zero command since it came to rest: skip it
+                        if (self.tau < until and (tick + i) % QUIET_RECHECK and e not in busy
+                                and e not in approaching and e not in frame):
+                            continue
+                        del quiet[e]
                     v, om = self._command(e, poses.get(e))
                     fleet.drive(e, v, om)
                     if self.log is not None:
@@ -541,7 +565,13 @@ class _Runner:
         self.tau = target
 
     def _command(self, e, pose):
-        if pose is None or e in self.structure:
+        """``(v, omega)`` for ``e`` now; an entity that stands still where it should (docked, without a
+        route, or waiting on its route within :data:`QUIET_POSITION` and :data:`QUIET_HEADING` of it) is
+        commanded zero and put in ``quiet`` until its wait ends (the loop then leaves it be)."""
+        if pose is None:
+            return 0.0, 0.0
+        if e in self.structure:
+            self.quiet[e] = math.inf
             return 0.0, 0.0
         st = self.busy.get(e)
         if st is not None:
@@ -549,12 +579,21 @@ class _Runner:
         if self.failed is not None:
             return 0.0, 0.0
         if e not in self.routes:
+            self.quiet[e] = math.inf
             return 0.0, 0.0
         if e in self.approaching:
             self._log_approach(e, pose)
-        ref = self.cursors[e].at(self.tau)
+        cursor = self.cursors[e]
+        ref = cursor.at(self.tau)
         if e in self.frame:
             ref.x, ref.y, ref.theta = self._moved(e, (ref.x, ref.y, ref.theta))  # v and omega unchanged
+        elif (ref.v == 0.0 and ref.omega == 0.0 and e not in self.approaching
+              and abs(ref.x - pose[0]) <= QUIET_POSITION and abs(ref.y - pose[1]) <= QUIET_POSITION
+              and abs(math.remainder(ref.theta - pose[2], 2 * math.pi)) <= QUIET_HEADING):
+            until = cursor.still_until(self.tau)
+            if until > self.tau:
+                self.quiet[e] = until
+                return 0.0, 0.0
         v, om = track(pose, ref)
         return clip(v, om, self.kin.speed, self.kin.turn_rate)
 
