@@ -93,7 +93,8 @@ class IdealFleet:
         for a, fa, b, fb in connections:
             self.held[connection_key(a, fa, b, fb)] = None
         self.carry: dict = {}  # lifted module -> (helper, its pose in the helper's frame)
-        self._frozen = None
+        self._changed = 0  # counts the changes of ``held`` and ``carry``: what is worked out from them is cached
+        self._frozen = self._faces_used = None
         self.rng = np.random.default_rng(seed)
         self.noise = (pose_noise, heading_noise)
         self.limits = (max_speed, max_turn_rate)
@@ -135,6 +136,7 @@ class IdealFleet:
             if other not in self.on:
                 del self.held[c]
         self.carry = {m: hp for m, hp in self.carry.items() if self._holds(hp[0], m)}
+        self._changed += 1
 
     def connections(self) -> set:
         return set(self.held)
@@ -187,7 +189,7 @@ class IdealFleet:
     def _roles(self) -> tuple:
         """``(joined, frozen, free rows)``: the modules in a structure, who cannot move (they and the helpers
         holding one of them), the rows of the bodies free to move; cached while the connections stand."""
-        key = (len(self.held), tuple(self.held), tuple(self.carry))
+        key = self._changed
         if self._frozen is None or self._frozen[0] != key:
             joined = {x for c in self.held if not self._is_lift(c) for x in (c[0], c[2])} - self.helpers
             frozen = joined | {h for m, (h, _) in self.carry.items() if m in joined}
@@ -234,15 +236,21 @@ class IdealFleet:
                         continue
                     if mates(self.pose[e], face, self.pose[o], of, self.width):
                         self.held[key] = None
+                        self._changed += 1
                         used = None
                         if e in self.helpers and face == Face.TOP and not self._in_structure(o):
                             self.pose[o][:] = _mated(self.pose[e], face, of, self.width)  # lifted onto the helper
                             self.carry[o] = (e, relative(self.pose[e], self.pose[o][None, :])[0])
+                            self._changed += 1
                         else:  # the faces pull the energised module home
                             self.pose[e][:] = _mated(self.pose[o], of, face, self.width)
 
     def _used(self) -> set:
-        return {(c[0], c[1]) for c in self.held} | {(c[2], c[3]) for c in self.held}
+        """The faces in a connection (cached while the connections stand)."""
+        if self._faces_used is None or self._faces_used[0] != self._changed:
+            used = {(c[0], c[1]) for c in self.held} | {(c[2], c[3]) for c in self.held}
+            self._faces_used = (self._changed, used)
+        return self._faces_used[1]
 
     def _sample(self):
         """What the motion capture sees now: every pose with Gaussian noise (one draw of three per body, in
