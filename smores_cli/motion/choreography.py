@@ -81,6 +81,7 @@ __all__ = ["can_order", "choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
+_EFFORT = 8  # at most this many times the expansions for a module that keeps finding no route
 SIDE_CLEARANCE = 0.01  # m between the squares of two manoeuvres at the same time
 
 
@@ -188,7 +189,10 @@ class _Planner:
 
         The six nearest parking nodes are tried one by one (A*); failing that,
         one search heads for any of the 64 nearest, guided by the distance
-        around the structure already in place.
+        around the structure already in place, and failing that a weighted one
+        (Pohl 1970) with four times the expansions: from deep inside a large
+        build zone the way out is long, and every wait for somebody passing
+        widens what an optimal search must expand.
         """
         res, grid = self.res, self.grid
         ent = self.ent[e]
@@ -208,9 +212,12 @@ class _Planner:
             since, built = ent.since, res.structure
             field = distance_field(grid, cands, (v for v, k in built.items() if k <= since), res.walls_at(since))
             if field[ent.node] >= 0:
-                path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
-                              lambda k, p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=30000,
-                              field=field)
+                for cap, weight in ((30000, 1.0), (120000, _WEIGHT)):
+                    path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
+                                  lambda k, p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=cap,
+                                  field=field, weight=weight)
+                    if path is not None:
+                        break
         if path is None:
             return False
         self.hold_path(e, path, path[-1][0])
@@ -318,12 +325,16 @@ class _Planner:
                 k = max(k + 1, bad + 1)  # the window must open later than the clash
         raise PlanningError(f"module {m!r} finds no free window to dock to {self.actions[m].to!r}", field="groups")
 
-    def route_to(self, e, goal, k_w):
+    def route_to(self, e, goal, k_w, effort=1):
         """A* for ``e`` to ``goal``, leaving just in time to be there by step ``k_w``.
 
         If A* with the Manhattan heuristic fails, a weighted search guided by
         the distance around the structure in place (kept for the action's
-        further attempts).
+        further attempts).  If that finds no way either, one more A* leaves as
+        early as ``e`` may: the way round can be open before the build zone
+        gets busy, and ``e`` then waits at the goal (or close by) for the window;
+        it may expand ``effort`` times as many states (an action that keeps
+        finding no route asks for more).
 
         Returns the grid path (states of :func:`search`) arriving earliest, or
         ``None`` if somebody stands at the goal or no path is found.
@@ -338,9 +349,12 @@ class _Planner:
         def accept(k):
             return k >= k_w or res.open(goal, k, k_w, (e,))
 
+        def departure(field):  # just in time
+            return max(ent.since, k_w - (est if field is None else field[ent.node] + est - di - dj))
+
         def attempt(cap, tries, field, weight=1.0):
             best = None
-            k_dep = max(ent.since, k_w - (est if field is None else field[ent.node] + est - di - dj))
+            k_dep = departure(field)
             for _ in range(tries):  # just in time; earlier by the delay met, if late
                 k_open = res.opens(goal, k_dep, k_w, (e,))  # entering the goal holds it the step before
                 path = search(res, self.grid, e, ent.node, ent.axis, k_dep, goal, accept, self.turn_steps,
@@ -365,7 +379,16 @@ class _Planner:
             since, built = max(ent.since, k_w - est - di - dj), res.structure
             field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since),
                                                        res.walls_at(since))
-        return attempt(30000, 2, field, weight=_WEIGHT) if field[ent.node] >= 0 else None
+        if field[ent.node] < 0:
+            return None
+        best = attempt(30000, 2, field, weight=_WEIGHT)
+        if best is None and departure(field) > ent.since:
+            # the way may be open only before the build zone gets busy: leave as early as it may, arrive
+            # once the goal is free till k_w and wait there (A* waits at the start as long as the way allows)
+            k_open = res.opens(goal, ent.since, k_w, (e,))
+            best = search(res, self.grid, e, ent.node, ent.axis, ent.since, goal, accept, self.turn_steps,
+                          max_expansions=30000 * effort, earliest=k_open + 1 if k_open > ent.since else 0, field=field)
+        return best
 
     def dock(self, m):
         res, grid = self.res, self.grid
@@ -393,7 +416,7 @@ class _Planner:
         k_min = max([self.ent[e].since for e in movers] + [k_barrier])
         pre = self.timeline(m, helper, 0, 0.0)[1]
         k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
-        pushed, flip, tried_flip, swapped, dropped = 0, False, False, False, set()
+        pushed, flip, tried_flip, swapped, dropped, effort = 0, False, False, False, set(), 1
         # a helper standing where the module docks must get out of the way first
         stuck_helper = helper is not None and self.ent[helper].node in self.footprint[m]
         for attempt in range(40):
@@ -406,7 +429,7 @@ class _Planner:
                 legs.reverse()  # whoever stands at the other's goal leaves first
             for e, goal in legs:
                 self.ent_since_floor(e, k_barrier)
-                path = self.route_to(e, goal, k_w)
+                path = self.route_to(e, goal, k_w, effort)
                 if path is None:
                     problem = ("blocked", e, goal)
                     break
@@ -454,6 +477,7 @@ class _Planner:
                     k_from = max(k_from, self.ent[helper].since, k_barrier)
                     continue
             k_from = k_w + 1 + 4 * attempt
+            effort = min(2 * effort, _EFFORT)  # and a longer search for the way there
         else:
             raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
                                 "(tried waiting, later windows and pushing idle modules aside)", field="groups")
