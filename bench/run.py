@@ -35,6 +35,7 @@ BENCHMARKS = (
     ("solvers", ["bench/bench_solvers.py"]),
     ("routes", ["bench/bench_routes.py"]),
     ("sim", ["bench/bench_sim.py", "--log"]),
+    ("sim-ideal", ["bench/bench_sim.py", "--log", "--engine", "ideal", "--sizes", "100,1000", "--window", "300"]),
     ("assemble", ["bench/bench_sim.py", "--assemble"]),
     ("protocol", ["bench/bench_protocol.py"]),
     ("execute", ["bench/bench_execute.py"]),
