@@ -236,12 +236,12 @@ class IdealFleet:
                         continue
                     if mates(self.pose[e], face, self.pose[o], of, self.width):
                         self.held[key] = None
-                        self._changed += 1
+                        self._changed += 1  # before _in_structure looks at the roles
                         used = None
                         if e in self.helpers and face == Face.TOP and not self._in_structure(o):
                             self.pose[o][:] = _mated(self.pose[e], face, of, self.width)  # lifted onto the helper
                             self.carry[o] = (e, relative(self.pose[e], self.pose[o][None, :])[0])
-                            self._changed += 1
+                            self._changed += 1  # and after the carry changed
                         else:  # the faces pull the energised module home
                             self.pose[e][:] = _mated(self.pose[o], of, face, self.width)
 
