@@ -487,39 +487,47 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     list of (k, node, axis) or None
         The states from ``k0`` to the arrival, one per move (a wait is a move);
         ``None`` if none is found within ``max_expansions`` expansions.
+
+    Notes
+    -----
+    The tests of :meth:`Reservations.free_for` and :meth:`Reservations.turn_free_for` are written out in the
+    loop (the same tests on the same tables; pure, so their order does not matter), a successor already
+    reached is skipped before they are made, the heuristic of a ``(node, axis)`` is computed once per search,
+    and the heap holds ints that order as the tuples ``(k + weight * h, h, push count)`` (exactly: the
+    priority is scaled by the denominator of ``weight``; ``h >= -1``, as a :func:`distance_field` gives): the
+    expansions, and so the path returned, are those of the plain A*.
     """
-    nj = grid.nj
-    free = res.free_for(owner)
-    turn_free = res.turn_free_for(owner)
+    nj, size, rsize = grid.nj, grid.size, res.size
+    busy, offgrid, structure, idle = res.busy.get, res.offgrid.get, res.structure.get, res.idle.get
+    turning, offturn, noturn, adjacent = res.turning.get, res.offturn.get, res.noturn.get, res.adjacent
     walls = res.walls.get
-    if isinstance(goal, int):
-        gi, gj = divmod(goal, nj)
-
-        def done(n, k):
-            return n == goal and accept(k)
-    else:
-        gi = None
-
-        def done(n, k):
-            return n in goal and accept(k, n)
+    free = res.free_for(owner)  # for the further steps of a turn (turn_steps > 1)
+    single = isinstance(goal, int)
+    gi, gj = divmod(goal, nj) if single else (None, None)
+    dist = {}  # a * size + node -> steps to the goal, earliest arrival aside
 
     def h(n, a, k):
-        if gi is None:
+        if not single:
             d = field[n]
             return d if k + d >= earliest else earliest - k
-        ci, cj = divmod(n, nj)
-        di, dj = abs(ci - gi), abs(cj - gj)
-        d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
-        if field is not None and field[n] > d:
-            d = field[n]
+        d = dist.get(a * size + n)
+        if d is None:
+            ci, cj = divmod(n, nj)
+            di, dj = abs(ci - gi), abs(cj - gj)
+            d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
+            if field is not None and field[n] > d:
+                d = field[n]
+            dist[a * size + n] = d
         return d if k + d >= earliest else earliest - k
 
     h0 = h(node, axis, k0)
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
     # a state (node, axis, step) is the int (2 * step + axis) * size + node: cheaper to hash than a tuple
-    size = grid.size
     start = (2 * k0 + axis) * size + node
-    heap = [(k0 + weight * h0, h0, 0, start)]
+    # heap entries: priority k * q + p * h (weight = p / q), h + 1 and the push count, in bits from 64, 32, 0 up
+    p, q = float(weight).as_integer_ratio()
+    heap = [((k0 * q + p * h0) << 64) | ((h0 + 1) << 32)]
+    states = [start]  # by push count
     parent = {start: None}
     count = 0
     expansions = 0
@@ -527,10 +535,10 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
     turn_all = range(turn_steps)  # and every step of it clear of other turns and of structure near the disc
     while heap:
-        state = pop(heap)[3]
+        state = states[pop(heap) & 0xFFFFFFFF]  # the state pushed count-th
         ka, n = divmod(state, size)
         k, a = ka >> 1, ka & 1
-        if done(n, k):
+        if (n == goal and accept(k)) if single else (n in goal and accept(k, n)):
             path = []
             while state is not None:
                 ka, n = divmod(state, size)
@@ -540,35 +548,86 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         expansions += 1
         if expansions > max_expansions:
             return None
-        if k >= limit or not free(n, k):
+        if k >= limit:
+            continue
+        kr = k * rsize
+        # free(n, k): no other module on the grid or manoeuvre holds the node, no structure, nobody idle there
+        v = busy(kr + n)
+        if v is not None and owner not in v:
+            continue
+        v = offgrid(kr + n)
+        if v is not None and owner not in v:
+            continue
+        v = structure(n)
+        if v is not None and v <= k:
+            continue
+        v = idle(n)
+        if v is not None and v[0] != owner and v[1] <= k:
             continue
         k1 = k + 1
         base = (2 * k1 + a) * size
-        succ = [(base + n, n, a, k1)]
-        for m in along[a][n]:
-            if m is not None and free(m, k) and (field is None or field[m] >= 0):
-                w = walls((n, m) if n < m else (m, n))
-                if w is not None and w <= k:
-                    continue
-                succ.append((base + m, m, a, k1))
+        # successors, pushed in this order (it breaks ties): wait, drive along the axis, turn
+        st = base + n
+        if st not in parent:
+            parent[st] = state
+            hs = h(n, a, k1)
+            count += 1
+            states.append(st)
+            push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
+        for m in along[a][n]:  # drive to a neighbour along the axis: free(m, k), not walled off, reachable
+            if m is None or base + m in parent or (field is not None and field[m] < 0):
+                continue
+            v = busy(kr + m)
+            if v is not None and owner not in v:
+                continue
+            v = offgrid(kr + m)
+            if v is not None and owner not in v:
+                continue
+            v = structure(m)
+            if v is not None and v <= k:
+                continue
+            v = idle(m)
+            if v is not None and v[0] != owner and v[1] <= k:
+                continue
+            v = walls((n, m) if n < m else (m, n))
+            if v is not None and v <= k:
+                continue
+            st = base + m
+            parent[st] = state
+            hs = h(m, a, k1)
+            count += 1
+            states.append(st)
+            push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
+        kt = k + turn_steps
+        st = (2 * kt + 1 - a) * size + n
+        if st in parent or (turn_steps > 1 and not all(free(n, k + dk) for dk in turn_wait)):
+            continue
+        # turn_free(n, k + dk) for every step of the turn
+        v = noturn(n)
+        if v is not None and v <= kt - 1:
+            continue
         turnable = True
-        for dk in turn_wait:
-            if not free(n, k + dk):
+        for dk in turn_all:
+            kk = (k + dk) * rsize
+            v = offturn(kk + n)
+            if v is not None and owner not in v:
                 turnable = False
                 break
-        if turnable:
-            for dk in turn_all:
-                if not turn_free(n, k + dk):
+            v = turning(kk + n)
+            if v is not None and owner not in v:
+                turnable = False
+                break
+            for m in adjacent[n]:
+                v = turning(kk + m)
+                if v is not None and owner not in v:
                     turnable = False
                     break
+            if not turnable:
+                break
         if turnable:
-            kt = k + turn_steps
-            succ.append(((2 * kt + 1 - a) * size + n, n, 1 - a, kt))
-        for st, sn, sa, sk in succ:
-            if st in parent:
-                continue
             parent[st] = state
-            hs = h(sn, sa, sk)
+            hs = h(n, 1 - a, kt)
             count += 1
-            push(heap, (sk + weight * hs, hs, count, st))
+            states.append(st)
+            push(heap, ((kt * q + p * hs) << 64) | ((hs + 1) << 32) | count)
     return None
