@@ -199,39 +199,8 @@ def lowest_separations(seg: Segments, width: float, threshold, resolution: float
         and when it first drops below the threshold (s; to the first of 65
         samples below it, refined by bisection).
     """
-    n = len(seg)
-    thr = np.broadcast_to(np.asarray(threshold, dtype=float), (n,))
-    da, db = seg.a1 - seg.a0, seg.b1 - seg.b0
-    lip = point_speed(np.hypot(da[:, 0], da[:, 1]), da[:, 2], width) + \
-        point_speed(np.hypot(db[:, 0], db[:, 1]), db[:, 2], width)
-
-    def value(idx, u):
-        return square_separation(seg.a0[idx] + u[:, None] * da[idx], seg.b0[idx] + u[:, None] * db[idx], width)
-
-    idx = np.arange(n)
-    u0, u1 = np.zeros(n), np.ones(n)
-    s0 = value(idx, u0)
-    s1 = np.where(lip > 0, value(idx, u1), s0)
-    worst = np.full(n, np.inf)
-    at = np.zeros(n)
-    while len(idx):
-        low = np.minimum(s0, s1)
-        hit = low < thr[idx]
-        pick = np.where(s0 <= s1, u0, u1)
-        better = hit & (low < worst[idx])
-        worst[idx[better]], at[idx[better]] = low[better], pick[better]
-        slack = lip[idx] * (u1 - u0) / 2
-        bound = (s0 + s1) / 2 - slack
-        open_ = ~hit & (bound < thr[idx])
-        stuck = open_ & (slack <= resolution)
-        worst[idx[stuck]] = np.minimum(worst[idx[stuck]], bound[stuck])
-        at[idx[stuck]] = (u0[stuck] + u1[stuck]) / 2
-        split = open_ & ~stuck & np.isinf(worst[idx])  # a piece already found violating needs no more splits
-        idx, u0, u1, s0, s1 = idx[split], u0[split], u1[split], s0[split], s1[split]
-        mid = (u0 + u1) / 2
-        sm = value(idx, mid)
-        idx, u0, u1, s0, s1 = (np.concatenate(p) for p in ((idx, idx), (u0, mid), (mid, u1), (s0, sm), (sm, s1)))
-    bad = np.flatnonzero(np.isfinite(worst))
+    bad, worst, at, value = _branch_and_bound(seg, width, threshold, resolution)
+    thr = np.broadcast_to(np.asarray(threshold, dtype=float), (len(seg),))
     # For the report only: the deepest of 65 samples on each violating piece, if deeper than the one found.
     u = np.linspace(0.0, 1.0, 65)
     rep = np.repeat(bad, len(u))
@@ -261,6 +230,55 @@ def lowest_separations(seg: Segments, width: float, threshold, resolution: float
         hi, lo = np.where(under, mid, hi), np.where(under, lo, mid)
     span = seg.t1[bad] - seg.t0[bad]
     return bad, worst[bad], seg.t0[bad] + at[bad] * span, seg.t0[bad] + hi * span
+
+
+def _branch_and_bound(seg: Segments, width: float, threshold, resolution: float = RESOLUTION,
+                      first: bool = False) -> tuple:
+    """The branch and bound of :func:`lowest_separations`: which pieces come closer than ``threshold``.
+
+    Returns
+    -------
+    (bad, worst, at, value) : tuple
+        Indices of the violating pieces; per piece the least separation found (m, ``inf`` where cleared)
+        and where (piece parameter u in [0, 1]); ``value(idx, u)``, the separation of pieces ``idx`` at
+        ``u``.  With ``first``, it stops at the first violation found: ``bad`` is then non-empty exactly
+        when it would be without (the other values are not the full result).
+    """
+    n = len(seg)
+    thr = np.broadcast_to(np.asarray(threshold, dtype=float), (n,))
+    da, db = seg.a1 - seg.a0, seg.b1 - seg.b0
+    lip = point_speed(np.hypot(da[:, 0], da[:, 1]), da[:, 2], width) + \
+        point_speed(np.hypot(db[:, 0], db[:, 1]), db[:, 2], width)
+
+    def value(idx, u):
+        return square_separation(seg.a0[idx] + u[:, None] * da[idx], seg.b0[idx] + u[:, None] * db[idx], width)
+
+    idx = np.arange(n)
+    u0, u1 = np.zeros(n), np.ones(n)
+    s0 = value(idx, u0)
+    s1 = np.where(lip > 0, value(idx, u1), s0)
+    worst = np.full(n, np.inf)
+    at = np.zeros(n)
+    while len(idx):
+        low = np.minimum(s0, s1)
+        hit = low < thr[idx]
+        pick = np.where(s0 <= s1, u0, u1)
+        better = hit & (low < worst[idx])
+        worst[idx[better]], at[idx[better]] = low[better], pick[better]
+        slack = lip[idx] * (u1 - u0) / 2
+        bound = (s0 + s1) / 2 - slack
+        open_ = ~hit & (bound < thr[idx])
+        stuck = open_ & (slack <= resolution)
+        worst[idx[stuck]] = np.minimum(worst[idx[stuck]], bound[stuck])
+        at[idx[stuck]] = (u0[stuck] + u1[stuck]) / 2
+        if first and (better.any() or stuck.any()):
+            break
+        split = open_ & ~stuck & np.isinf(worst[idx])  # a piece already found violating needs no more splits
+        idx, u0, u1, s0, s1 = idx[split], u0[split], u1[split], s0[split], s1[split]
+        mid = (u0 + u1) / 2
+        sm = value(idx, mid)
+        idx, u0, u1, s0, s1 = (np.concatenate(p) for p in ((idx, idx), (u0, mid), (mid, u1), (s0, sm), (sm, s1)))
+    return np.flatnonzero(np.isfinite(worst)), worst, at, value
 
 
 def _track_pieces(a: np.ndarray, b: np.ndarray) -> Segments:
@@ -297,4 +315,4 @@ def tracks_clear(a: np.ndarray, b: np.ndarray, width: float, threshold: float, r
     thr = np.full(len(seg), float(threshold))
     if relaxed:
         thr = np.minimum(thr, square_separation(seg.a0, seg.b0, width))
-    return len(lowest_separations(seg, width, thr - SLACK)[0]) == 0
+    return len(_branch_and_bound(seg, width, thr - SLACK, first=True)[0]) == 0
