@@ -303,12 +303,20 @@ def tracks_clear(a: np.ndarray, b: np.ndarray, width: float, threshold: float, r
     backing away from one it touches).  Thresholds are read with :data:`SLACK`, so that bodies sliding
     along exactly at a threshold pass.
     """
-    seg = _track_pieces(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    reach = width * math.sqrt(2) + max(float(threshold), 0.0) + 1e-9
+    # every centre stays inside the box of its track's rows: boxes farther apart than reach (and a micrometre
+    # for rounding) leave no piece near, as the test below would find
+    xy_a, xy_b = a[:, 1:3], b[:, 1:3]
+    gap = np.maximum(np.maximum(xy_a.min(axis=0) - xy_b.max(axis=0), xy_b.min(axis=0) - xy_a.max(axis=0)), 0.0)
+    if math.hypot(gap[0], gap[1]) >= reach + 1e-6:
+        return True
+    seg = _track_pieces(a, b)
     # centres farther apart than the two squares' circumradii and the threshold: clear, no swept test
     d0, dd = seg.a0[:, :2] - seg.b0[:, :2], (seg.a1[:, :2] - seg.b1[:, :2]) - (seg.a0[:, :2] - seg.b0[:, :2])
     ll = np.einsum("ij,ij->i", dd, dd)
     u = np.clip(np.divide(-np.einsum("ij,ij->i", d0, dd), ll, out=np.zeros_like(ll), where=ll > 0), 0.0, 1.0)
-    near = np.hypot(*(d0 + u[:, None] * dd).T) < width * math.sqrt(2) + max(float(threshold), 0.0) + 1e-9
+    near = np.hypot(*(d0 + u[:, None] * dd).T) < reach
     if not near.any():
         return True
     seg = Segments(*(getattr(seg, f)[near] for f in ("i", "j", "t0", "t1", "a0", "a1", "b0", "b1")))
