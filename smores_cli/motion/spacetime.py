@@ -237,8 +237,10 @@ class Reservations:
         self.nodes = nodes
         self.size = nodes + virtual
         # turning in place sweeps a disc of radius w / sqrt(2): two such discs one cell apart overlap
+        # (adjacency is symmetric: the grid's neighbours)
         self.adjacent = adjacent if adjacent is not None else [[] for _ in range(nodes)]
         self.turning: dict = {}    # k * size + node -> owners turning in place at node (on the grid)
+        self.turn_near: dict = {}  # k * size + node -> how many of it and its adjacent nodes have turning owners
         self.last_turn: dict = {}  # node -> last turning step
         self.offturn: dict = {}    # k * size + node -> owners of manoeuvres near which nobody else may turn
         self.noturn: dict = {}     # node -> first step from which nobody may turn there (next to structure)
@@ -308,6 +310,8 @@ class Reservations:
             key = k * self.size + node
             v = self.turning.get(key)
             self.turning[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+            if v is None:
+                self._count_near(k, node, 1)
         if k1 > k0 and self.last_turn.get(node, -1) < k1 - 1:
             self.last_turn[node] = k1 - 1
 
@@ -322,6 +326,18 @@ class Reservations:
                     self.turning[key] = rest
                 else:
                     del self.turning[key]
+                    self._count_near(k, node, -1)
+
+    def _count_near(self, k: int, node: int, change: int):
+        """Keep :attr:`turn_near` when ``node`` gains (+1) or loses (-1) its turning owners at step ``k``."""
+        near = self.turn_near
+        for m in (node, *self.adjacent[node]):
+            key = k * self.size + m
+            c = near.get(key, 0) + change
+            if c:
+                near[key] = c
+            else:
+                del near[key]
 
     def turn_clash(self, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` turns at ``node`` (a manoeuvre's
@@ -500,7 +516,7 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     nj, size, rsize = grid.nj, grid.size, res.size
     busy, offgrid, structure, idle = res.busy.get, res.offgrid.get, res.structure.get, res.idle.get
     turning, offturn, noturn, adjacent = res.turning.get, res.offturn.get, res.noturn.get, res.adjacent
-    walls = res.walls.get
+    turn_near, walls = res.turn_near.get, res.walls.get
     free = res.free_for(owner)  # for the further steps of a turn (turn_steps > 1)
     single = isinstance(goal, int)
     gi, gj = divmod(goal, nj) if single else (None, None)
@@ -613,6 +629,8 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
             if v is not None and owner not in v:
                 turnable = False
                 break
+            if turn_near(kk + n) is None:  # nobody turns at the node or next to it
+                continue
             v = turning(kk + n)
             if v is not None and owner not in v:
                 turnable = False
