@@ -907,9 +907,9 @@ def _thresholds(ctx: _Context, ids: list, seg) -> np.ndarray:
             who = index[side]
             is_docked = mid >= docked_at[who]
             is_busy = np.zeros(len(seg), dtype=bool)
-            for e in np.unique(who):
-                sel = who == e
-                is_busy[sel] = _within(mid[sel], busy.get(ids[e], ()))
+            order = np.argsort(who, kind="stable")  # the pieces of each entity together, one pass
+            for sel in np.split(order, np.flatnonzero(np.diff(who[order])) + 1) if len(who) else ():
+                is_busy[sel] = _within(mid[sel], busy.get(ids[who[sel[0]]], ()))
             state[side] = (is_docked, moving[side] & ~is_busy & ~is_docked)
         need = np.flatnonzero((state["a"][1] & state["b"][0]) | (state["b"][1] & state["a"][0]))
         already = _separation_at_row(ctx, ids, seg, need, state["a"][1][need])
