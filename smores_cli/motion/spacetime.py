@@ -520,23 +520,23 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     free = res.free_for(owner)  # for the further steps of a turn (turn_steps > 1)
     single = isinstance(goal, int)
     gi, gj = divmod(goal, nj) if single else (None, None)
-    dist = {}  # a * size + node -> steps to the goal, earliest arrival aside
+    dist = {}  # a * size + node -> steps to the goal (the heuristic h but for the wait for ``earliest``)
 
-    def h(n, a, k):
+    def dist_to(n, a):
         if not single:
             d = field[n]
-            return d if k + d >= earliest else earliest - k
-        d = dist.get(a * size + n)
-        if d is None:
+        else:
             ci, cj = divmod(n, nj)
             di, dj = abs(ci - gi), abs(cj - gj)
             d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
             if field is not None and field[n] > d:
                 d = field[n]
-            dist[a * size + n] = d
-        return d if k + d >= earliest else earliest - k
+        dist[a * size + n] = d
+        return d
 
-    h0 = h(node, axis, k0)
+    h0 = dist_to(node, axis)
+    if k0 + h0 < earliest:
+        h0 = earliest - k0
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
     # a state (node, axis, step) is the int (2 * step + axis) * size + node: cheaper to hash than a tuple
     start = (2 * k0 + axis) * size + node
@@ -586,7 +586,11 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         st = base + n
         if st not in parent:
             parent[st] = state
-            hs = h(n, a, k1)
+            hs = dist.get(a * size + n)
+            if hs is None:
+                hs = dist_to(n, a)
+            if k1 + hs < earliest:
+                hs = earliest - k1
             count += 1
             states.append(st)
             push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
@@ -610,7 +614,11 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
                 continue
             st = base + m
             parent[st] = state
-            hs = h(m, a, k1)
+            hs = dist.get(a * size + m)
+            if hs is None:
+                hs = dist_to(m, a)
+            if k1 + hs < earliest:
+                hs = earliest - k1
             count += 1
             states.append(st)
             push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
@@ -644,7 +652,11 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
                 break
         if turnable:
             parent[st] = state
-            hs = h(n, 1 - a, kt)
+            hs = dist.get((1 - a) * size + n)
+            if hs is None:
+                hs = dist_to(n, 1 - a)
+            if kt + hs < earliest:
+                hs = earliest - kt
             count += 1
             states.append(st)
             push(heap, ((kt * q + p * hs) << 64) | ((hs + 1) << 32) | count)
