@@ -130,12 +130,11 @@ class _Planner:
                                    keep_groups=self.mode == "paper", clearance=self.clearance)
         self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}
         self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
-        self.together = {}  # helped actions whose helper may go to H while the module goes to S
+        helped = []
         for m, lane in self.order.lanes.items():
             regions[m] = lane.regions(grid, w, kin.cell)
-            if lane.helper_node is not None:  # the two legs (and the module's wait at S) keep apart
-                self.together[m] = not _conflicts({0: [regions[m][0] | regions[m][1]], 1: [regions[m][4]]},
-                                                  SIDE_CLEARANCE)
+            if lane.helper_node is not None:
+                helped.append(m)
             self.phase_nodes[m] = [self.patterns.hold(x, 0.0) for x in regions[m]]
             self.phase_turns[m] = [self.patterns.turn(x, 0.0) for x in regions[m]]
             self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
@@ -143,6 +142,13 @@ class _Planner:
             # longer turn to leave)
             self.footprint[m] = set().union(*self.phase_nodes[m]) | self.structure[m] | self.structure_turns[m]
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
+        # helped actions whose helper may go to H while the module goes to S: the two legs (and the module's
+        # wait at S) keep apart; all tested in one batch, the module's part of action i as 2 i, the helper's
+        # as 2 i + 1 (pairs across actions are dropped)
+        legs = {2 * i + side: [regions[m][0] | regions[m][1]] if side == 0 else [regions[m][4]]
+                for i, m in enumerate(helped) for side in (0, 1)}
+        near = {u[0] // 2 for u, v in _conflicts(legs, SIDE_CLEARANCE) if u[0] // 2 == v[0] // 2}
+        self.together = {m: i not in near for i, m in enumerate(helped)}
         tokens = _conflicts(regions, SIDE_CLEARANCE)
         base = grid.size
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
