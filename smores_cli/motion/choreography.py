@@ -313,11 +313,11 @@ class _Planner:
         k = k_from
         for _ in range(5000):
             steps, k_struct, k_end = self.timeline(m, helper, k, t_ready)
-            bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps) for node in nodes
-                        for kk in [res.clash(node, k0, k1, owners)] if kk is not None), None)
+            bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps)
+                        for kk in [res.first_clash(nodes, k0, k1, owners)] if kk is not None), None)
             if bad is None:
-                bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps) for node in nodes
-                            for kk in [res.turn_clash(node, k0, k1, owners)] if kk is not None), None)
+                bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps)
+                            for kk in [res.first_clash(nodes, k0, k1, owners, turns=True)] if kk is not None), None)
 
             if bad is None:
                 if all(res.open(g, k - 1, k, owners) for g in arrive) \

@@ -189,11 +189,13 @@ def breadth_first(grid: Grid, start: int, passable, walls=None):
     was reached from (``start`` to ``None``), so a path can be read back.
     """
     prev, queue = {start: None}, deque([start])
+    along_x, along_y = grid.along
     while queue:
         u = queue.popleft()
         yield u, prev
-        for v in grid.neighbours(u):
-            if v not in prev and passable(v) and not (walls and (min(u, v), max(u, v)) in walls):
+        for v in (*along_x[u], *along_y[u]):  # Grid.neighbours, in its order
+            if v is not None and v not in prev and passable(v) \
+                    and not (walls and ((u, v) if u < v else (v, u)) in walls):
                 prev[v] = u
                 queue.append(v)
 
@@ -383,10 +385,25 @@ class Reservations:
 
     def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
-        size = self.size
-        for k in range(k0, k1):
-            v = table.get(k * size + node)
-            if v is not None and not any(o in v for o in owners):
+        size, get = self.size, table.get
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = get(key)
+            if v is not None:
+                for o in owners:
+                    if o in v:
+                        break
+                else:
+                    return (key - node) // size
+        return None
+
+    def first_clash(self, nodes, k0: int, k1: int, owners, turns: bool = False) -> int | None:
+        """:meth:`clash` (with ``turns``, :meth:`turn_clash`) of each of ``nodes`` in turn: the step of the
+        first that clashes, else ``None``."""
+        taken, grid_nodes = self._taken, self.nodes
+        for node in nodes:
+            table = self.turning if turns else self.busy if node < grid_nodes else self.offgrid
+            k = taken(table, node, k0, k1, owners)
+            if k is not None:
                 return k
         return None
 
