@@ -181,10 +181,14 @@ class _Scene:
         out = [near[row].tolist() for row in d < self.width - _EPS]
         legs = [i for i in range(len(starts)) if i < len(oblique) and oblique[i]]
         if legs:
-            gap = leg_separation([starts[i] for i in legs], [ends[i] for i in legs], self.pts[near],
+            # what a leg sweeps lies within w / sqrt(2) of its segment, a target's square within w / sqrt(2) of
+            # its centre: only targets whose centre comes within sqrt(2) w + the clearance of a leg (and a
+            # micrometre for rounding) can come within the clearance of it
+            cols = np.flatnonzero((d[legs] < np.sqrt(2) * self.width + self.clearance + 1e-6).any(axis=0))
+            gap = leg_separation([starts[i] for i in legs], [ends[i] for i in legs], self.pts[near[cols]],
                                  np.full(2, self.width / 2), self.width)
             for row, i in enumerate(legs):
-                out[i] = near[gap[row] < self.clearance - _EPS].tolist()
+                out[i] = near[cols[gap[row] < self.clearance - _EPS]].tolist()
         return out
 
     def turning(self, points: list, skip: int) -> list:
