@@ -524,16 +524,18 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     Notes
     -----
     The tests of :meth:`Reservations.free_for` and :meth:`Reservations.turn_free_for` are written out in the
-    loop (the same tests on the same tables; pure, so their order does not matter), a successor already
+    loop (the same tests on the same tables, as membership tests where most keys are absent; pure, so their
+    order does not matter), a successor already
     reached is skipped before they are made, the heuristic of a ``(node, axis)`` is computed once per search,
     and the heap holds ints that order as the tuples ``(k + weight * h, h, push count)`` (exactly: the
     priority is scaled by the denominator of ``weight``; ``h >= -1``, as a :func:`distance_field` gives): the
     expansions, and so the path returned, are those of the plain A*.
     """
     nj, size, rsize = grid.nj, grid.size, res.size
-    busy, offgrid, structure, idle = res.busy.get, res.offgrid.get, res.structure.get, res.idle.get
-    turning, offturn, noturn, adjacent = res.turning.get, res.offturn.get, res.noturn.get, res.adjacent
-    turn_near, walls = res.turn_near.get, res.walls.get
+    # the tables themselves: ``key in table`` is cheaper than ``table.get(key)`` where most keys are absent
+    busy, offgrid, structure, idle = res.busy, res.offgrid, res.structure, res.idle
+    turning, offturn, noturn, adjacent = res.turning, res.offturn, res.noturn, res.adjacent
+    turn_near, walls = res.turn_near, res.walls
     free = res.free_for(owner)  # for the further steps of a turn (turn_steps > 1)
     single = isinstance(goal, int)
     gi, gj = divmod(goal, nj) if single else (None, None)
@@ -585,18 +587,14 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
             continue
         kr = k * rsize
         # free(n, k): no other module on the grid or manoeuvre holds the node, no structure, nobody idle there
-        v = busy(kr + n)
-        if v is not None and owner not in v:
+        v = kr + n
+        if v in busy and owner not in busy[v] or v in offgrid and owner not in offgrid[v] \
+                or n in structure and structure[n] <= k:
             continue
-        v = offgrid(kr + n)
-        if v is not None and owner not in v:
-            continue
-        v = structure(n)
-        if v is not None and v <= k:
-            continue
-        v = idle(n)
-        if v is not None and v[0] != owner and v[1] <= k:
-            continue
+        if n in idle:
+            v = idle[n]
+            if v[0] != owner and v[1] <= k:
+                continue
         k1 = k + 1
         base = (2 * k1 + a) * size
         # successors, pushed in this order (it breaks ties): wait, drive along the axis, turn
@@ -614,20 +612,16 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         for m in along[a][n]:  # drive to a neighbour along the axis: free(m, k), not walled off, reachable
             if m is None or base + m in parent or (field is not None and field[m] < 0):
                 continue
-            v = busy(kr + m)
-            if v is not None and owner not in v:
+            v = kr + m
+            if v in busy and owner not in busy[v] or v in offgrid and owner not in offgrid[v] \
+                    or m in structure and structure[m] <= k:
                 continue
-            v = offgrid(kr + m)
-            if v is not None and owner not in v:
-                continue
-            v = structure(m)
-            if v is not None and v <= k:
-                continue
-            v = idle(m)
-            if v is not None and v[0] != owner and v[1] <= k:
-                continue
-            v = walls((n, m) if n < m else (m, n))
-            if v is not None and v <= k:
+            if m in idle:
+                v = idle[m]
+                if v[0] != owner and v[1] <= k:
+                    continue
+            v = (n, m) if n < m else (m, n)
+            if v in walls and walls[v] <= k:
                 continue
             st = base + m
             parent[st] = state
@@ -644,25 +638,23 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         if st in parent or (turn_steps > 1 and not all(free(n, k + dk) for dk in turn_wait)):
             continue
         # turn_free(n, k + dk) for every step of the turn
-        v = noturn(n)
-        if v is not None and v <= kt - 1:
+        if n in noturn and noturn[n] <= kt - 1:
             continue
         turnable = True
         for dk in turn_all:
             kk = (k + dk) * rsize
-            v = offturn(kk + n)
-            if v is not None and owner not in v:
+            v = kk + n
+            if v in offturn and owner not in offturn[v]:
                 turnable = False
                 break
-            if turn_near(kk + n) is None:  # nobody turns at the node or next to it
+            if v not in turn_near:  # nobody turns at the node or next to it
                 continue
-            v = turning(kk + n)
-            if v is not None and owner not in v:
+            if v in turning and owner not in turning[v]:
                 turnable = False
                 break
             for m in adjacent[n]:
-                v = turning(kk + m)
-                if v is not None and owner not in v:
+                v = kk + m
+                if v in turning and owner not in turning[v]:
                     turnable = False
                     break
             if not turnable:
