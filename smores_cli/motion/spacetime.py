@@ -171,10 +171,15 @@ def flood_states(grid: Grid, seeds, passable, walled, turnable, reached: set) ->
     along = grid.along
     while queue:
         n, a = queue.popleft()
-        nxt = [(m, a) for m in along[a][n] if m is not None and passable(m) and (min(n, m), max(n, m)) not in walled]
+        for m in along[a][n]:
+            if m is not None and passable(m) and ((n, m) if n < m else (m, n)) not in walled:
+                st = (m, a)
+                if st not in reached:
+                    reached.add(st)
+                    queue.append(st)
+                    added.append(st)
         if turnable(n):
-            nxt.append((n, 1 - a))
-        for st in nxt:
+            st = (n, 1 - a)
             if st not in reached:
                 reached.add(st)
                 queue.append(st)
@@ -437,9 +442,9 @@ class Reservations:
         """``owners`` hold ``node`` during steps ``[k0, k1)`` (on the grid, or by a manoeuvre off it)."""
         size = self.size
         table = self.offgrid if offgrid else self.busy
-        for k in range(k0, k1):
-            key = k * size + node
-            v = table.get(key)
+        get = table.get
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = get(key)
             table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
         last = self.last_off if offgrid else self.last
         if k1 > k0 and last.get(node, -1) < k1 - 1:
@@ -447,16 +452,15 @@ class Reservations:
 
     def release(self, node: int, k0: int, k1: int, owner):
         """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
-        size = self.size
-        for k in range(k0, k1):
-            key = k * size + node
-            v = self.busy.get(key)
+        size, busy = self.size, self.busy
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = busy.get(key)
             if v is not None:
                 rest = tuple(o for o in v if o != owner)
                 if rest:
-                    self.busy[key] = rest
+                    busy[key] = rest
                 else:
-                    del self.busy[key]
+                    del busy[key]
 
     def forever_free(self, node: int, k: int, owners=(), offgrid: bool = False) -> bool:
         """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle; with
