@@ -324,8 +324,9 @@ class NodePatterns:
 
     def _shift(self, found) -> set:
         pattern, (i0, j0) = found
-        node = self.grid.node
-        return {n for n in (node(i + i0, j + j0) for i, j in pattern) if n is not None}
+        grid = self.grid  # Grid.node of each, written out
+        a0, b0, ni, nj = i0 - grid.i0, j0 - grid.j0, grid.ni, grid.nj
+        return {(i + a0) * nj + j + b0 for i, j in pattern if 0 <= i + a0 < ni and 0 <= j + b0 < nj}
 
     def _pattern(self, region: Region, find, gap: float, pairs: bool = False):
         """``(pattern, (i0, j0))``: what ``find`` gives for ``region`` moved by ``-(i0, j0)`` cells, as

@@ -43,6 +43,7 @@ Artificial Intelligence 1(3-4).
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from collections import deque
@@ -79,12 +80,14 @@ class Grid:
         self.i0, self.j0 = int(lo[0]), int(lo[1])
         self.ni, self.nj = int(hi[0]) - self.i0 + 1, int(hi[1]) - self.j0 + 1
         self.size = self.ni * self.nj
+
+    @functools.cached_property
+    def along(self) -> tuple:
+        """``along[axis][node]``: the neighbours one cell either way along that axis (``None`` off the grid);
+        built on first use (the small grids of :class:`~smores_cli.motion.footprints.NodePatterns` need none)."""
         ni, nj = self.ni, self.nj
-        # along[axis][node]: the neighbours one cell either way along that axis (None off the grid)
-        self.along = (
-            [(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
-            [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)],
-        )
+        return ([(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
+                [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)])
 
     def edges(self) -> tuple:
         """``(u, v)``: int arrays of every pair of neighbouring nodes, each pair once."""
