@@ -230,10 +230,10 @@ def hold_nodes(grid, region: Region, width: float, gap: float) -> set:
     nodes, xy = _candidates(grid, region, width + c / 2 + max(gap, 0.0))
     if not nodes:
         return set()
-    h = width / 2
-    along_x = region_separation(xy, np.array([h + c / 2, h]), region)
-    along_y = region_separation(xy, np.array([h, h + c / 2]), region)
-    near = np.minimum(along_x, along_y) < gap
+    h, k = width / 2, len(nodes)
+    # the plus's two bars (along x, along y) in one call: the first k rows and the last k
+    sep = region_separation(np.vstack([xy, xy]), np.repeat([[h + c / 2, h], [h, h + c / 2]], k, axis=0), region)
+    near = np.minimum(sep[:k], sep[k:]) < gap
     return {n for n, bad in zip(nodes, near) if bad}
 
 
