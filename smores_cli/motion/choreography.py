@@ -116,6 +116,7 @@ class _Planner:
         hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
         self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
         self.fields = {}  # goal node -> distance field, for the current action's attempts
+        self.legs = {}  # module -> seconds of its leg (and its helper's) from the staging node, for timeline
         self.patterns = NodePatterns(self.grid, self.width)  # node sets by shape and offset in the cell
 
     # -- set-up ---------------------------------------------------------------------------------------
@@ -271,7 +272,13 @@ class _Planner:
         q, half = (math.pi / 2) / om, math.pi / om
         t0 = k * tau
         d = lane.stage  # the approach (and the helper's push) is d metres long
-        leg = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v
+        if m not in self.legs:  # a lane's legs do not change: worked out once
+            hleg = None
+            if lane.helper_node is not None:
+                h = helper_points(lane.target, lane.normal, w, c, d)[0]
+                hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
+            self.legs[m] = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v, hleg
+        leg, hleg = self.legs[m]
         s_lo, s_hi = t0 + leg, t0 + q + leg + half  # at S, turned to the target heading
         far = (d - NEAR) / va  # the approach up to NEAR short of the target
         if helper is None:
@@ -281,8 +288,6 @@ class _Planner:
             spans = [(t0, s_hi), (s_lo, a_hi), (a_lo, a_hi + far), (a_lo + far, dock_hi)]
             end_hi = dock_hi
         else:
-            h = helper_points(lane.target, lane.normal, w, c, d)[0]
-            hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
             h0_lo, h0_hi = (t0, t0) if self.together[m] else (s_lo, s_hi)  # the helper leaves then
             at_h_lo, at_h_hi = h0_lo + hleg, h0_hi + q + hleg + half
             # it approaches the module once both stand turned, it at H and the module at S
