@@ -531,12 +531,12 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     Notes
     -----
     The tests of :meth:`Reservations.free_for` and :meth:`Reservations.turn_free_for` are written out in the
-    loop (the same tests on the same tables, as membership tests where most keys are absent; pure, so their
-    order does not matter), a successor already
-    reached is skipped before they are made, the heuristic of a ``(node, axis)`` is computed once per search,
-    and the heap holds ints that order as the tuples ``(k + weight * h, h, push count)`` (exactly: the
-    priority is scaled by the denominator of ``weight``; ``h >= -1``, as a :func:`distance_field` gives): the
-    expansions, and so the path returned, are those of the plain A*.
+    loop (the same tests on the same tables, as membership tests since most keys are absent; pure, so their
+    order does not matter); a successor already reached is skipped before they are made; the heuristic of a
+    ``(node, axis)`` is computed once per search; the heap holds ints that order as the tuples
+    ``(k + weight * h, h, push count)`` (exactly: the priority is scaled by the denominator of ``weight``;
+    ``h >= -1``, as a :func:`distance_field` gives).  The expansions, and so the path returned, are those of
+    the plain A* with these tests.
     """
     nj, size, rsize = grid.nj, grid.size, res.size
     # the tables themselves: ``key in table`` is cheaper than ``table.get(key)`` where most keys are absent
