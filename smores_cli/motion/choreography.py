@@ -116,6 +116,7 @@ class _Planner:
         hi = np.ceil(pts.max(axis=0) / kin.cell).astype(int) + _MARGIN
         self.grid = Grid(kin.cell, tuple(lo), tuple(hi))
         self.fields = {}  # goal node -> distance field, for the current action's attempts
+        self.legs = {}  # module -> seconds of its leg (and its helper's) from the staging node, for timeline
         self.patterns = NodePatterns(self.grid, self.width)  # node sets by shape and offset in the cell
 
     # -- set-up ---------------------------------------------------------------------------------------
@@ -130,12 +131,11 @@ class _Planner:
                                    keep_groups=self.mode == "paper", clearance=self.clearance)
         self.phase_nodes, self.phase_turns, self.footprint = {}, {}, {}
         self.structure, self.structure_walls, self.structure_turns, regions = {}, {}, {}, {}
-        self.together = {}  # helped actions whose helper may go to H while the module goes to S
+        helped = []
         for m, lane in self.order.lanes.items():
             regions[m] = lane.regions(grid, w, kin.cell)
-            if lane.helper_node is not None:  # the two legs (and the module's wait at S) keep apart
-                self.together[m] = not _conflicts({0: [regions[m][0] | regions[m][1]], 1: [regions[m][4]]},
-                                                  SIDE_CLEARANCE)
+            if lane.helper_node is not None:
+                helped.append(m)
             self.phase_nodes[m] = [self.patterns.hold(x, 0.0) for x in regions[m]]
             self.phase_turns[m] = [self.patterns.turn(x, 0.0) for x in regions[m]]
             self.structure[m], self.structure_walls[m], self.structure_turns[m] = self.docked_nodes(lane.target)
@@ -143,6 +143,13 @@ class _Planner:
             # longer turn to leave)
             self.footprint[m] = set().union(*self.phase_nodes[m]) | self.structure[m] | self.structure_turns[m]
         self.zone = set().union(*self.footprint.values()) if self.footprint else set()
+        # helped actions whose helper may go to H while the module goes to S: the two legs (and the module's
+        # wait at S) keep apart; all tested in one batch, the module's part of action i as 2 i, the helper's
+        # as 2 i + 1 (pairs across actions are dropped)
+        legs = {2 * i + side: [regions[m][0] | regions[m][1]] if side == 0 else [regions[m][4]]
+                for i, m in enumerate(helped) for side in (0, 1)}
+        near = {u[0] // 2 for u, v in _conflicts(legs, SIDE_CLEARANCE) if u[0] // 2 == v[0] // 2}
+        self.together = {m: i not in near for i, m in enumerate(helped)}
         tokens = _conflicts(regions, SIDE_CLEARANCE)
         base = grid.size
         for i, ((u, pu), (v, pv)) in enumerate(tokens):
@@ -265,7 +272,13 @@ class _Planner:
         q, half = (math.pi / 2) / om, math.pi / om
         t0 = k * tau
         d = lane.stage  # the approach (and the helper's push) is d metres long
-        leg = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v
+        if m not in self.legs:  # a lane's legs do not change: worked out once
+            hleg = None
+            if lane.helper_node is not None:
+                h = helper_points(lane.target, lane.normal, w, c, d)[0]
+                hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
+            self.legs[m] = float(np.linalg.norm(grid.xy(lane.node) - lane.staging)) / v, hleg
+        leg, hleg = self.legs[m]
         s_lo, s_hi = t0 + leg, t0 + q + leg + half  # at S, turned to the target heading
         far = (d - NEAR) / va  # the approach up to NEAR short of the target
         if helper is None:
@@ -275,8 +288,6 @@ class _Planner:
             spans = [(t0, s_hi), (s_lo, a_hi), (a_lo, a_hi + far), (a_lo + far, dock_hi)]
             end_hi = dock_hi
         else:
-            h = helper_points(lane.target, lane.normal, w, c, d)[0]
-            hleg = float(np.linalg.norm(grid.xy(lane.helper_node) - h)) / v
             h0_lo, h0_hi = (t0, t0) if self.together[m] else (s_lo, s_hi)  # the helper leaves then
             at_h_lo, at_h_hi = h0_lo + hleg, h0_hi + q + hleg + half
             # it approaches the module once both stand turned, it at H and the module at S
@@ -307,11 +318,11 @@ class _Planner:
         k = k_from
         for _ in range(5000):
             steps, k_struct, k_end = self.timeline(m, helper, k, t_ready)
-            bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps) for node in nodes
-                        for kk in [res.clash(node, k0, k1, owners)] if kk is not None), None)
+            bad = next((kk - k0 + k for nodes, (k0, k1) in zip(phases, steps)
+                        for kk in [res.first_clash(nodes, k0, k1, owners)] if kk is not None), None)
             if bad is None:
-                bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps) for node in nodes
-                            for kk in [res.turn_clash(node, k0, k1, owners)] if kk is not None), None)
+                bad = next((kk - k0 + k for nodes, (k0, k1) in zip(turns, steps)
+                            for kk in [res.first_clash(nodes, k0, k1, owners, turns=True)] if kk is not None), None)
 
             if bad is None:
                 if all(res.open(g, k - 1, k, owners) for g in arrive) \

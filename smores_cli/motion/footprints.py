@@ -230,10 +230,10 @@ def hold_nodes(grid, region: Region, width: float, gap: float) -> set:
     nodes, xy = _candidates(grid, region, width + c / 2 + max(gap, 0.0))
     if not nodes:
         return set()
-    h = width / 2
-    along_x = region_separation(xy, np.array([h + c / 2, h]), region)
-    along_y = region_separation(xy, np.array([h, h + c / 2]), region)
-    near = np.minimum(along_x, along_y) < gap
+    h, k = width / 2, len(nodes)
+    # the plus's two bars (along x, along y) in one call: the first k rows and the last k
+    sep = region_separation(np.vstack([xy, xy]), np.repeat([[h + c / 2, h], [h, h + c / 2]], k, axis=0), region)
+    near = np.minimum(sep[:k], sep[k:]) < gap
     return {n for n, bad in zip(nodes, near) if bad}
 
 
@@ -324,8 +324,9 @@ class NodePatterns:
 
     def _shift(self, found) -> set:
         pattern, (i0, j0) = found
-        node = self.grid.node
-        return {n for n in (node(i + i0, j + j0) for i, j in pattern) if n is not None}
+        grid = self.grid  # Grid.node of each, written out
+        a0, b0, ni, nj = i0 - grid.i0, j0 - grid.j0, grid.ni, grid.nj
+        return {(i + a0) * nj + j + b0 for i, j in pattern if 0 <= i + a0 < ni and 0 <= j + b0 < nj}
 
     def _pattern(self, region: Region, find, gap: float, pairs: bool = False):
         """``(pattern, (i0, j0))``: what ``find`` gives for ``region`` moved by ``-(i0, j0)`` cells, as

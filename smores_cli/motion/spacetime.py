@@ -43,6 +43,7 @@ Artificial Intelligence 1(3-4).
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from collections import deque
@@ -79,12 +80,14 @@ class Grid:
         self.i0, self.j0 = int(lo[0]), int(lo[1])
         self.ni, self.nj = int(hi[0]) - self.i0 + 1, int(hi[1]) - self.j0 + 1
         self.size = self.ni * self.nj
+
+    @functools.cached_property
+    def along(self) -> tuple:
+        """``along[axis][node]``: the neighbours one cell either way along that axis (``None`` off the grid);
+        built on first use (the small grids of :class:`~smores_cli.motion.footprints.NodePatterns` need none)."""
         ni, nj = self.ni, self.nj
-        # along[axis][node]: the neighbours one cell either way along that axis (None off the grid)
-        self.along = (
-            [(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
-            [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)],
-        )
+        return ([(n + nj if n // nj + 1 < ni else None, n - nj if n >= nj else None) for n in range(self.size)],
+                [(n + 1 if n % nj + 1 < nj else None, n - 1 if n % nj else None) for n in range(self.size)])
 
     def edges(self) -> tuple:
         """``(u, v)``: int arrays of every pair of neighbouring nodes, each pair once."""
@@ -171,10 +174,15 @@ def flood_states(grid: Grid, seeds, passable, walled, turnable, reached: set) ->
     along = grid.along
     while queue:
         n, a = queue.popleft()
-        nxt = [(m, a) for m in along[a][n] if m is not None and passable(m) and (min(n, m), max(n, m)) not in walled]
+        for m in along[a][n]:
+            if m is not None and passable(m) and ((n, m) if n < m else (m, n)) not in walled:
+                st = (m, a)
+                if st not in reached:
+                    reached.add(st)
+                    queue.append(st)
+                    added.append(st)
         if turnable(n):
-            nxt.append((n, 1 - a))
-        for st in nxt:
+            st = (n, 1 - a)
             if st not in reached:
                 reached.add(st)
                 queue.append(st)
@@ -189,11 +197,13 @@ def breadth_first(grid: Grid, start: int, passable, walls=None):
     was reached from (``start`` to ``None``), so a path can be read back.
     """
     prev, queue = {start: None}, deque([start])
+    along_x, along_y = grid.along
     while queue:
         u = queue.popleft()
         yield u, prev
-        for v in grid.neighbours(u):
-            if v not in prev and passable(v) and not (walls and (min(u, v), max(u, v)) in walls):
+        for v in (*along_x[u], *along_y[u]):  # Grid.neighbours, in its order
+            if v is not None and v not in prev and passable(v) \
+                    and not (walls and ((u, v) if u < v else (v, u)) in walls):
                 prev[v] = u
                 queue.append(v)
 
@@ -237,8 +247,10 @@ class Reservations:
         self.nodes = nodes
         self.size = nodes + virtual
         # turning in place sweeps a disc of radius w / sqrt(2): two such discs one cell apart overlap
+        # (adjacency is symmetric: the grid's neighbours)
         self.adjacent = adjacent if adjacent is not None else [[] for _ in range(nodes)]
         self.turning: dict = {}    # k * size + node -> owners turning in place at node (on the grid)
+        self.turn_near: dict = {}  # k * size + node -> how many of it and its adjacent nodes have turning owners
         self.last_turn: dict = {}  # node -> last turning step
         self.offturn: dict = {}    # k * size + node -> owners of manoeuvres near which nobody else may turn
         self.noturn: dict = {}     # node -> first step from which nobody may turn there (next to structure)
@@ -308,6 +320,8 @@ class Reservations:
             key = k * self.size + node
             v = self.turning.get(key)
             self.turning[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
+            if v is None:
+                self._count_near(k, node, 1)
         if k1 > k0 and self.last_turn.get(node, -1) < k1 - 1:
             self.last_turn[node] = k1 - 1
 
@@ -322,6 +336,18 @@ class Reservations:
                     self.turning[key] = rest
                 else:
                     del self.turning[key]
+                    self._count_near(k, node, -1)
+
+    def _count_near(self, k: int, node: int, change: int):
+        """Keep :attr:`turn_near` when ``node`` gains (+1) or loses (-1) its turning owners at step ``k``."""
+        near = self.turn_near
+        for m in (node, *self.adjacent[node]):
+            key = k * self.size + m
+            c = near.get(key, 0) + change
+            if c:
+                near[key] = c
+            else:
+                del near[key]
 
     def turn_clash(self, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` turns at ``node`` (a manoeuvre's
@@ -367,10 +393,25 @@ class Reservations:
 
     def _taken(self, table: dict, node: int, k0: int, k1: int, owners) -> int | None:
         """First step in ``[k0, k1)`` at which somebody but ``owners`` holds ``node`` in ``table``."""
-        size = self.size
-        for k in range(k0, k1):
-            v = table.get(k * size + node)
-            if v is not None and not any(o in v for o in owners):
+        size, get = self.size, table.get
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = get(key)
+            if v is not None:
+                for o in owners:
+                    if o in v:
+                        break
+                else:
+                    return (key - node) // size
+        return None
+
+    def first_clash(self, nodes, k0: int, k1: int, owners, turns: bool = False) -> int | None:
+        """:meth:`clash` (with ``turns``, :meth:`turn_clash`) of each of ``nodes`` in turn: the step of the
+        first that clashes, else ``None``."""
+        taken, grid_nodes = self._taken, self.nodes
+        for node in nodes:
+            table = self.turning if turns else self.busy if node < grid_nodes else self.offgrid
+            k = taken(table, node, k0, k1, owners)
+            if k is not None:
                 return k
         return None
 
@@ -404,9 +445,9 @@ class Reservations:
         """``owners`` hold ``node`` during steps ``[k0, k1)`` (on the grid, or by a manoeuvre off it)."""
         size = self.size
         table = self.offgrid if offgrid else self.busy
-        for k in range(k0, k1):
-            key = k * size + node
-            v = table.get(key)
+        get = table.get
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = get(key)
             table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
         last = self.last_off if offgrid else self.last
         if k1 > k0 and last.get(node, -1) < k1 - 1:
@@ -414,16 +455,15 @@ class Reservations:
 
     def release(self, node: int, k0: int, k1: int, owner):
         """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
-        size = self.size
-        for k in range(k0, k1):
-            key = k * size + node
-            v = self.busy.get(key)
+        size, busy = self.size, self.busy
+        for key in range(k0 * size + node, k1 * size + node, size):
+            v = busy.get(key)
             if v is not None:
                 rest = tuple(o for o in v if o != owner)
                 if rest:
-                    self.busy[key] = rest
+                    busy[key] = rest
                 else:
-                    del self.busy[key]
+                    del busy[key]
 
     def forever_free(self, node: int, k: int, owners=(), offgrid: bool = False) -> bool:
         """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle; with
@@ -487,39 +527,49 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     list of (k, node, axis) or None
         The states from ``k0`` to the arrival, one per move (a wait is a move);
         ``None`` if none is found within ``max_expansions`` expansions.
+
+    Notes
+    -----
+    The tests of :meth:`Reservations.free_for` and :meth:`Reservations.turn_free_for` are written out in the
+    loop (the same tests on the same tables, as membership tests since most keys are absent; pure, so their
+    order does not matter); a successor already reached is skipped before they are made; the heuristic of a
+    ``(node, axis)`` is computed once per search; the heap holds ints that order as the tuples
+    ``(k + weight * h, h, push count)`` (exactly: the priority is scaled by the denominator of ``weight``;
+    ``h >= -1``, as a :func:`distance_field` gives).  The expansions, and so the path returned, are those of
+    the plain A* with these tests.
     """
-    nj = grid.nj
-    free = res.free_for(owner)
-    turn_free = res.turn_free_for(owner)
-    walls = res.walls.get
-    if isinstance(goal, int):
-        gi, gj = divmod(goal, nj)
+    nj, size, rsize = grid.nj, grid.size, res.size
+    # the tables themselves: ``key in table`` is cheaper than ``table.get(key)`` where most keys are absent
+    busy, offgrid, structure, idle = res.busy, res.offgrid, res.structure, res.idle
+    turning, offturn, noturn, adjacent = res.turning, res.offturn, res.noturn, res.adjacent
+    turn_near, walls = res.turn_near, res.walls
+    free = res.free_for(owner)  # for the further steps of a turn (turn_steps > 1)
+    single = isinstance(goal, int)
+    gi, gj = divmod(goal, nj) if single else (None, None)
+    dist = {}  # a * size + node -> steps to the goal (the heuristic h but for the wait for ``earliest``)
 
-        def done(n, k):
-            return n == goal and accept(k)
-    else:
-        gi = None
-
-        def done(n, k):
-            return n in goal and accept(k, n)
-
-    def h(n, a, k):
-        if gi is None:
+    def dist_to(n, a):
+        if not single:
             d = field[n]
-            return d if k + d >= earliest else earliest - k
-        ci, cj = divmod(n, nj)
-        di, dj = abs(ci - gi), abs(cj - gj)
-        d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
-        if field is not None and field[n] > d:
-            d = field[n]
-        return d if k + d >= earliest else earliest - k
+        else:
+            ci, cj = divmod(n, nj)
+            di, dj = abs(ci - gi), abs(cj - gj)
+            d = di + dj + turn_steps if (di and (dj or a == 1)) or (dj and a == 0) else di + dj
+            if field is not None and field[n] > d:
+                d = field[n]
+        dist[a * size + n] = d
+        return d
 
-    h0 = h(node, axis, k0)
+    h0 = dist_to(node, axis)
+    if k0 + h0 < earliest:
+        h0 = earliest - k0
     limit = k0 + (horizon if horizon is not None else 6 * h0 + 400)
     # a state (node, axis, step) is the int (2 * step + axis) * size + node: cheaper to hash than a tuple
-    size = grid.size
     start = (2 * k0 + axis) * size + node
-    heap = [(k0 + weight * h0, h0, 0, start)]
+    # heap entries: priority k * q + p * h (weight = p / q), h + 1 and the push count, in bits from 64, 32, 0 up
+    p, q = float(weight).as_integer_ratio()
+    heap = [((k0 * q + p * h0) << 64) | ((h0 + 1) << 32)]
+    states = [start]  # by push count
     parent = {start: None}
     count = 0
     expansions = 0
@@ -527,10 +577,10 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
     turn_wait = range(1, turn_steps)  # steps of a turn after the first, when the node must stay free too
     turn_all = range(turn_steps)  # and every step of it clear of other turns and of structure near the disc
     while heap:
-        state = pop(heap)[3]
+        state = states[pop(heap) & 0xFFFFFFFF]  # the state pushed count-th
         ka, n = divmod(state, size)
         k, a = ka >> 1, ka & 1
-        if done(n, k):
+        if (n == goal and accept(k)) if single else (n in goal and accept(k, n)):
             path = []
             while state is not None:
                 ka, n = divmod(state, size)
@@ -540,35 +590,90 @@ def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, 
         expansions += 1
         if expansions > max_expansions:
             return None
-        if k >= limit or not free(n, k):
+        if k >= limit:
             continue
+        kr = k * rsize
+        # free(n, k): no other module on the grid or manoeuvre holds the node, no structure, nobody idle there
+        v = kr + n
+        if v in busy and owner not in busy[v] or v in offgrid and owner not in offgrid[v] \
+                or n in structure and structure[n] <= k:
+            continue
+        if n in idle:
+            v = idle[n]
+            if v[0] != owner and v[1] <= k:
+                continue
         k1 = k + 1
         base = (2 * k1 + a) * size
-        succ = [(base + n, n, a, k1)]
-        for m in along[a][n]:
-            if m is not None and free(m, k) and (field is None or field[m] >= 0):
-                w = walls((n, m) if n < m else (m, n))
-                if w is not None and w <= k:
+        # successors, pushed in this order (it breaks ties): wait, drive along the axis, turn
+        st = base + n
+        if st not in parent:
+            parent[st] = state
+            hs = dist.get(a * size + n)
+            if hs is None:
+                hs = dist_to(n, a)
+            if k1 + hs < earliest:
+                hs = earliest - k1
+            count += 1
+            states.append(st)
+            push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
+        for m in along[a][n]:  # drive to a neighbour along the axis: free(m, k), not walled off, reachable
+            if m is None or base + m in parent or (field is not None and field[m] < 0):
+                continue
+            v = kr + m
+            if v in busy and owner not in busy[v] or v in offgrid and owner not in offgrid[v] \
+                    or m in structure and structure[m] <= k:
+                continue
+            if m in idle:
+                v = idle[m]
+                if v[0] != owner and v[1] <= k:
                     continue
-                succ.append((base + m, m, a, k1))
+            v = (n, m) if n < m else (m, n)
+            if v in walls and walls[v] <= k:
+                continue
+            st = base + m
+            parent[st] = state
+            hs = dist.get(a * size + m)
+            if hs is None:
+                hs = dist_to(m, a)
+            if k1 + hs < earliest:
+                hs = earliest - k1
+            count += 1
+            states.append(st)
+            push(heap, ((k1 * q + p * hs) << 64) | ((hs + 1) << 32) | count)
+        kt = k + turn_steps
+        st = (2 * kt + 1 - a) * size + n
+        if st in parent or (turn_steps > 1 and not all(free(n, k + dk) for dk in turn_wait)):
+            continue
+        # turn_free(n, k + dk) for every step of the turn
+        if n in noturn and noturn[n] <= kt - 1:
+            continue
         turnable = True
-        for dk in turn_wait:
-            if not free(n, k + dk):
+        for dk in turn_all:
+            kk = (k + dk) * rsize
+            v = kk + n
+            if v in offturn and owner not in offturn[v]:
                 turnable = False
                 break
-        if turnable:
-            for dk in turn_all:
-                if not turn_free(n, k + dk):
+            if v not in turn_near:  # nobody turns at the node or next to it
+                continue
+            if v in turning and owner not in turning[v]:
+                turnable = False
+                break
+            for m in adjacent[n]:
+                v = kk + m
+                if v in turning and owner not in turning[v]:
                     turnable = False
                     break
+            if not turnable:
+                break
         if turnable:
-            kt = k + turn_steps
-            succ.append(((2 * kt + 1 - a) * size + n, n, 1 - a, kt))
-        for st, sn, sa, sk in succ:
-            if st in parent:
-                continue
             parent[st] = state
-            hs = h(sn, sa, sk)
+            hs = dist.get((1 - a) * size + n)
+            if hs is None:
+                hs = dist_to(n, 1 - a)
+            if kt + hs < earliest:
+                hs = earliest - kt
             count += 1
-            push(heap, (sk + weight * hs, hs, count, st))
+            states.append(st)
+            push(heap, ((kt * q + p * hs) << 64) | ((hs + 1) << 32) | count)
     return None
