@@ -118,11 +118,16 @@ def smores_executable() -> str:
     return found
 
 
+class ChildFailed(SystemExit):
+    """A benchmarked child exited non-zero (uncaught, it ends the benchmark with its message)."""
+
+
 def run_cli(argv: list, stderr_path: Path) -> tuple[float, float]:
     """Run ``argv`` as a child; return ``(wall seconds, peak RSS MiB)``.
 
     The child's stderr goes to ``stderr_path`` (a pipe could fill up and stall it
-    while we block in ``wait4``).  Exits with the child's stderr if it fails.
+    while we block in ``wait4``).  If it fails, its stderr is copied to ours and
+    :class:`ChildFailed` is raised.
     """
     with open(stderr_path, "wb") as err:
         start = time.perf_counter()
@@ -132,7 +137,7 @@ def run_cli(argv: list, stderr_path: Path) -> tuple[float, float]:
     proc.returncode = os.waitstatus_to_exitcode(status)  # we reaped it; tell Popen
     if proc.returncode != 0:
         sys.stderr.write(stderr_path.read_text(encoding="utf-8", errors="replace"))
-        sys.exit(f"bench_plan: {' '.join(map(str, argv))} exited with {proc.returncode}")
+        raise ChildFailed(f"bench_plan: {' '.join(map(str, argv))} exited with {proc.returncode}")
     return wall, usage.ru_maxrss / 1024.0  # KiB -> MiB on Linux
 
 

@@ -141,6 +141,7 @@ def _median(xs) -> str:
 def scaling(sizes, seed: int, helpers) -> None:
     """Table 2: the real CLI, ``smores plan`` (routed, pipelined) as a child process: wall s and peak RSS."""
     from bench_plan import (
+        ChildFailed,
         poses_document,
         run_cli,
         smores_executable,
@@ -161,8 +162,13 @@ def scaling(sizes, seed: int, helpers) -> None:
             write_yaml(topology_document(random_topology(n, seed)), work / "t.yaml")
             write_yaml(poses_document(random_floor(n, seed, helpers=h)), work / "p.yaml")
             out = work / "plan.json"
-            wall, rss = run_cli([smores, "plan", str(work / "t.yaml"), str(work / "p.yaml"), "-o", str(out)],
-                                work / "stderr.txt")
+            try:
+                wall, rss = run_cli([smores, "plan", str(work / "t.yaml"), str(work / "p.yaml"), "-o", str(out)],
+                                    work / "stderr.txt")
+            except ChildFailed as failed:  # a refused instance is a result, not the end of the table
+                print(failed, file=sys.stderr, flush=True)
+                print(f"| {n} | {h} | refused | - | - | - | - |", flush=True)
+                continue
             doc = json.loads(out.read_text())
             makespan = doc["makespan"]
             ratio = makespan / tight_bound(documents.read_plan(doc), Kinematics())

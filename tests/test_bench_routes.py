@@ -1,0 +1,44 @@
+"""bench/bench_routes.py, Table 2: a refused instance is a row of the table, not the end of the benchmark."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def bench(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "bench"))
+    import bench_plan
+    import bench_routes
+
+    return bench_plan, bench_routes
+
+
+def test_a_refused_plan_is_a_row_and_the_next_size_still_runs(bench, monkeypatch, capsys):
+    bench_plan, bench_routes = bench
+    calls = []
+
+    def refuse(argv, stderr_path):
+        calls.append(argv)
+        raise bench_plan.ChildFailed(f"bench_plan: {argv[0]} exited with 1")
+
+    monkeypatch.setattr(bench_plan, "run_cli", refuse)
+    monkeypatch.setattr(bench_plan, "smores_executable", lambda: sys.executable)
+    bench_routes.scaling([6, 8], seed=0, helpers=2)
+    out, err = capsys.readouterr()
+    assert len(calls) == 2
+    assert "| 6 | 2 | refused | - | - | - | - |" in out
+    assert "| 8 | 2 | refused | - | - | - | - |" in out
+    assert "exited with 1" in err
+
+
+def test_a_failed_child_ends_a_benchmark_that_does_not_catch_it(bench, tmp_path, capsys):
+    bench_plan, _ = bench
+    child = [sys.executable, "-c", "import sys; sys.stderr.write('no route'); sys.exit(3)"]
+    with pytest.raises(SystemExit, match="exited with 3") as failed:
+        bench_plan.run_cli(child, tmp_path / "stderr.txt")
+    assert isinstance(failed.value, bench_plan.ChildFailed)
+    assert "no route" in capsys.readouterr().err
