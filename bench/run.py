@@ -5,7 +5,9 @@ tables stream to stdout as they come, progress to stderr), keeps each
 script's tables in ``out/bench/<script>.md`` and then compares every number
 with the same cell of the same table in ``docs/performance.md`` (a table is
 the same when its header row is; a row is the same when its label cells are:
-the first cell and any non-numeric cells right after it).  It prints the ratio
+the first cell and any non-numeric cells right after it; the k-th row with a
+label matches the k-th recorded one, over the tables with that header in
+the order of the page).  It prints the ratio
 new / recorded for every cell that changed by more than ``--flag`` (default
 1.5x either way), so a 4x slowdown is seen the day it lands; with
 ``--strict`` it exits 1 if any did.  Which direction is worse depends on the
@@ -90,16 +92,22 @@ def compare(new_text: str, recorded_text: str, flag: float = 1.5) -> list:
     from the same cell of ``recorded_text`` by ``flag`` times or more (either way)."""
     recorded = {}
     for header, rows in tables(recorded_text):
-        recorded.setdefault(tuple(header), {}).update({_key(r): r for r in rows})
+        old_rows = recorded.setdefault(tuple(header), {})
+        for r in rows:  # the k-th row with a label, over the tables with this header in order
+            old_rows.setdefault(_key(r), []).append(r)
     found = []
+    seen = {}
     for header, rows in tables(new_text):
         old_rows = recorded.get(tuple(header))
         if old_rows is None:
             continue
         for row in rows:
-            old = old_rows.get(_key(row))
-            if old is None:
+            k = seen.setdefault((tuple(header), _key(row)), 0)
+            seen[tuple(header), _key(row)] = k + 1
+            same = old_rows.get(_key(row), [])
+            if k >= len(same):
                 continue
+            old = same[k]
             for column, a, b in zip(header, old, row):
                 x, y = numbers(a), numbers(b)
                 if x is None or y is None or x == y:

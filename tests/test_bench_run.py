@@ -44,6 +44,27 @@ def test_rows_are_matched_by_their_labels_and_tables_by_their_header():
     assert run.compare(other, RECORDED) == []  # a table the docs do not have is not compared
 
 
+def test_rows_with_the_same_label_match_in_order_within_and_across_tables_of_one_header():
+    recorded = """| case | modules | wall s |
+|---|---:|---:|
+| random tree | 100 | 10.8 |
+| random tree | 1000 | 71.2 |
+
+| case | modules | wall s |
+|---|---:|---:|
+| random tree | 5000 | 400.0 |
+"""
+    assert run.compare(recorded, recorded) == []  # a page against itself changes nothing
+    one_table = """| case | modules | wall s |
+|---|---:|---:|
+| random tree | 100 | 11.0 |
+"""
+    assert run.compare(one_table, recorded) == []  # the first recorded row, not the last
+    slower = recorded.replace("| 1000 | 71.2 |", "| 1000 | 300.0 |")
+    (hit,) = run.compare(slower, recorded)
+    assert hit[2] == "wall s" and (hit[3], hit[4]) == ("71.2", "300.0")
+
+
 def test_every_benchmark_script_exists():
     for _, argv in run.BENCHMARKS:
         assert (ROOT / argv[0]).is_file()
