@@ -1,7 +1,7 @@
 # Planning time against the number of modules: random trees (TOP/BOTTOM mating faces; poses drawn in a
 # square that grows with the count, `spread: auto`; one helper per ten modules, at least two), routed
 # with the pipelined schedule, and the same trees planned without routes (Algorithm 2's groups only).
-# Two seeds per size, one for the routed 5000-module tree (about 6 minutes of planning, docs/performance.md).
+# Two seeds per size, one for the routed 5000-module tree (about 4 to 6 minutes of planning, docs/performance.md).
 # `make scaling` runs it into results/scaling/ and draws results/scaling/scaling.png.
 name: scaling
 run: plan
