@@ -102,9 +102,9 @@ def compare(new_text: str, recorded_text: str, flag: float = 1.5) -> list:
         if old_rows is None:
             continue
         for row in rows:
-            k = seen.setdefault((tuple(header), _key(row)), 0)
-            seen[tuple(header), _key(row)] = k + 1
-            same = old_rows.get(_key(row), [])
+            label = (tuple(header), _key(row))
+            k = seen[label] = seen.get(label, -1) + 1
+            same = old_rows.get(label[1], [])
             if k >= len(same):
                 continue
             old = same[k]
