@@ -171,3 +171,26 @@ def test_progress_is_reported_once_per_action():
     p = plan(*load_task("rc-car"), routes=True, progress=lambda done, total: calls.append((done, total)))
     n = sum(len(g.actions) for g in p.groups)
     assert calls == [(i, n) for i in range(1, n + 1)]
+
+
+@pytest.mark.parametrize("seed, fallback", [(1, "park_later"), (5, "in_turn")])
+def test_thousand_module_trees_once_refused_now_plan_safely(monkeypatch, seed, fallback):
+    """Two 1000-module random trees, one helper per ten (as ``bench_routes.py`` draws them), that were refused.
+    Seed 1: "helper 'H91' finds nowhere to park after pushing 498 home" (another manoeuvre held its node in the
+    step it was back; it now stands there as part of its own manoeuvre until the node is free).  Seed 5: the
+    module's and the helper's legs of 362's dock cross in a lane one module wide, so whichever was routed second
+    came late, forty times over (now one goes first and stands at its goal till the other is there).  The
+    fallback is used, and the plan passes the independent checker."""
+    from smores_cli.motion.choreography import _Planner
+
+    used, inner = [], getattr(_Planner, fallback)
+
+    def spy(self, *args):
+        out = inner(self, *args)
+        used.append(out is not None and out is not False)
+        return out
+
+    monkeypatch.setattr(_Planner, fallback, spy)
+    p = plan(random_topology(1000, seed), random_floor(1000, seed, helpers=100), routes=True)
+    assert True in used
+    assert check_plan(p) == ()

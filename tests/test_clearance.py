@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from smores_cli.core import tracks_clear
 from smores_cli.core.errors import PlanningError
 from smores_cli.core.model import Kinematics
 from smores_cli.core.validation import validate
@@ -107,3 +108,18 @@ def test_a_module_in_the_middle_waits_for_its_neighbours_then_leaves():
         return a[np.argmax(moving), 0]
 
     assert first_motion(arr[0]) >= min(first_motion(arr[e]) for e in (1, 2, 3, 4)) + W / KIN.speed - 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 40), st.integers(0, 10_000), st.integers(1, 6))
+@example(13, 3476, 3)  # a module stepped next to a kept module it had not touched (before the clearance rule)
+def test_clearance_moves_come_no_closer_to_the_structure_within_the_clearance(n, seed, kept):
+    """Safety contract v2's clearance: a module moving away from its docking keeps ``kin.clearance`` from
+    every module in place, or, where it starts closer (touching its old neighbours), comes no closer
+    (swept squares, as ``smores check`` reads it)."""
+    starts, structure = _packed_structure(n, seed, min(kept, n - 1))
+    tracks, _ = clearance_moves(starts, structure, KIN, W)
+    for e, tb in tracks.items():
+        for x, y in structure:
+            assert tracks_clear(tb.array(), _standing(x, y), W, KIN.clearance, relaxed=True), (e, (x, y))
+

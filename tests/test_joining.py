@@ -6,6 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from smores_cli.core import tracks_clear
 from smores_cli.core.model import Kinematics
 from smores_cli.experiments.floors import random_floor
 from smores_cli.motion.joining import join_grid
@@ -47,3 +48,16 @@ def test_a_packed_block_of_touching_modules_leaves_outermost_first():
                 assert min_distance(arrays[a], arrays[b])[0] >= 0.08 - 1e-9
     moving = {e: arr[np.argmax(np.hypot(*(arr[:, 1:3] - arr[0, 1:3]).T) > 1e-9), 0] for e, arr in arrays.items()}
     assert moving[4] > min(v for e, v in moving.items() if e != 4)  # the middle one waits its turn
+
+
+def test_a_module_crowded_out_in_id_order_joins_when_it_goes_first():
+    """Three modules of a 1000-module random floor (``random_floor(1000, 2)``, in m_tau's frame): placed in id
+    order, 221 and 657 take every node and slot near 607 ("module 607 cannot join the routing grid" before);
+    placed again with 607 first, all three join, their legs clear of each other."""
+    starts = {221: (-4.8598, 0.4238, 0.7419), 607: (-4.9372, 0.324, 2.3041), 657: (-5.0688, 0.1827, 1.0984)}
+    grid = Grid(0.1, (-60, -10), (10, 10))
+    tracks, nodes, _ = join_grid(starts, grid, Kinematics(), 0.08, set(), structure=[(0.0, 0.0)])
+    assert set(nodes) == set(starts) and len(set(nodes.values())) == 3
+    arrays = {e: tb.array() for e, tb in tracks.items()}
+    for a, b in [(221, 607), (221, 657), (607, 657)]:
+        assert tracks_clear(arrays[a], arrays[b], 0.08, -2.5e-4)

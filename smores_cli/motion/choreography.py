@@ -82,6 +82,7 @@ __all__ = ["can_order", "choreograph"]
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
 _EFFORT = 8  # at most this many times the expansions for a module that keeps finding no route
+_STAND = 400  # steps a leg may stand at its goal for its partner's (:meth:`_Planner.in_turn`)
 SIDE_CLEARANCE = 0.01  # m between the squares of two manoeuvres at the same time
 
 
@@ -428,6 +429,7 @@ class _Planner:
         pre = self.timeline(m, helper, 0, 0.0)[1]
         k_from = max(k_min, math.floor(t_ready / self.tau) - pre + 1)
         pushed, flip, tried_flip, swapped, dropped, effort = 0, False, False, False, set(), 1
+        k_first = k_from
         # a helper standing where the module docks must get out of the way first
         stuck_helper = helper is not None and self.ent[helper].node in self.footprint[m]
         for attempt in range(40):
@@ -490,9 +492,48 @@ class _Planner:
             k_from = k_w + 1 + 4 * attempt
             effort = min(2 * effort, _EFFORT)  # and a longer search for the way there
         else:
-            raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
-                                "(tried waiting, later windows and pushing idle modules aside)", field="groups")
+            found = None if helper is None else self.in_turn(m, helper, max(k_first, self.ent[helper].since),
+                                                             t_ready, k_barrier)
+            if found is None:
+                raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
+                                    "(tried waiting, later windows, pushing idle modules aside and one leg "
+                                    "after the other)", field="groups")
+            paths, k_w = found
         return self.commit(m, helper, paths, k_w, t_ready)
+
+    def in_turn(self, m, helper, k_from, t_ready, k_barrier):
+        """The two legs of a helped action one after the other: ``(paths, k_w)``, or ``None``.
+
+        The fallback when each leg makes the other late: in a lane one module
+        wide the helper's way to its node can pass the module's staging node and
+        the module's way can pass the helper's, so whichever is routed second
+        arrives after the window.  Here one goes first and stands at its goal
+        (held there, so the other's route goes round it) until the other has
+        arrived; the window opens on that arrival.  The module first, then the
+        helper first.
+        """
+        res, lane = self.res, self.order.lanes[m]
+        legs = [(m, lane.node), (helper, lane.helper_node)]
+        for (e1, g1), (e2, g2) in (legs, legs[::-1]):
+            for e in (e1, e2):
+                self.ent_since_floor(e, k_barrier)
+            k_w = self.window(m, helper, k_from, t_ready)
+            p1 = self.route_to(e1, g1, k_w, _EFFORT)
+            if p1 is None:
+                continue
+            k_stand = max(k_w, p1[-1][0])  # it stands at g1 from its arrival as long as nobody else needs g1
+            while k_stand < p1[-1][0] + _STAND and res.open(g1, k_stand, k_stand + 1, (e1,)):
+                k_stand += 1
+            first = self.hold_path(e1, p1, k_stand)
+            p2 = self.route_to(e2, g2, max(k_w, p1[-1][0]), _EFFORT)
+            k = None if p2 is None else self.window(m, helper, max(k_w, p1[-1][0], p2[-1][0]), t_ready)
+            self.unhold(first)
+            if k is None or k > k_stand or not res.open(g2, p2[-1][0], k, (e2,)) or not res.open(g1, p1[-1][0], k, (e1,)):
+                continue
+            self.hold_path(e1, p1, k)
+            self.hold_path(e2, p2, k)
+            return {e1: p1, e2: p2}, k
+        return None
 
     def ent_since_floor(self, e, k):
         """An idle entity may not leave before step ``k`` (a group barrier): it stands at its node till then."""
@@ -637,12 +678,33 @@ class _Planner:
             ent.track.wait_until(k_back * tau)
             ent.since = k_back
             res.set_idle(helper, ent.node, k_back)
-            k_end = k_back
-            if not res.forever_free(ent.node, k_end, (helper,), offgrid=True) and not self.evacuate(helper, set()):
+            k_last, k_end = k_end, k_back
+            if not res.forever_free(ent.node, k_end, (helper,), offgrid=True) and not self.evacuate(helper, set()) \
+                    and not self.park_later(helper, k_back, k_last, owners):
                 raise PlanningError(f"helper {helper!r} finds nowhere to park after pushing {m!r} home",
                                     field="helpers")
         self.docked[m] = docked
         return ScheduledAction(m, self.actions[m].to, start, approach, docked, helper, pickup, release)
+
+    def park_later(self, helper, k_back, k_last, owners) -> bool:
+        """Evacuate a helper from its node once that node is free for it on the grid.
+
+        Another manoeuvre may hold the helper's node when it is back there
+        (manoeuvres are kept apart by their tokens, not by shared nodes), so
+        that it cannot leave as a module on the grid yet.  Until its own
+        action's worst-case end ``k_last`` (the span its window was found
+        for) it may stand there as part of its manoeuvre: it does so up to
+        the first step the node is free, and leaves from there.
+        """
+        res, ent = self.res, self.ent[helper]
+        free = res.free_for(helper)
+        k = next((k for k in range(k_back + 1, k_last + 1) if free(ent.node, k)), None)
+        if k is None:
+            return False
+        res.hold(ent.node, k_back, k, owners, offgrid=True)
+        ent.since = k
+        res.set_idle(helper, ent.node, k)
+        return self.evacuate(helper, set())
 
     # -- all of it ----------------------------------------------------------------------------------------
     def run(self) -> Choreography:

@@ -23,6 +23,15 @@ its four neighbours meanwhile (the diagonal ones, ``w sqrt(2)`` away, are
 clear).  What is not on the lattice (a module on the floor at any heading, a
 helper) closes every node within ``w sqrt(2)`` of it.
 
+Clearance (safety contract v2).  A module moving away from its docking keeps
+``kin.clearance`` from every module that stays docked or, where it starts
+closer (its old neighbours, touching), comes no closer.  On the lattice the
+separation of two squares ``d`` nodes apart (Chebyshev) is ``(d - 1) w``: a
+module never drives onto a node within the clearance of a kept module unless
+that brings it no nearer (sliding along a neighbour it touches, or moving
+away).  A kept module off the lattice closes every node within
+``w sqrt(2) + clearance`` of it.
+
 Goal.  Each packed module parks where every other body (the structure, what
 is off the lattice, the other packed modules where they stand or have
 parked) is at least ``spacing`` away (2 w by default), and half a module
@@ -92,6 +101,7 @@ class _Lattice:
         self.horizon = 0  # after this step nothing but the forever holds changes
         self.inside = set()  # the nodes searched
         self.box = ((0, 0), (-1, -1))  # corners of the packed modules' bounding box: nobody parks inside
+        self.guard = {}  # node -> docked lattice nodes whose clearance it lies within (see ``closer``)
 
     def xy(self, node) -> np.ndarray:
         return self.o + self.w * np.asarray(node, dtype=float)
@@ -122,6 +132,15 @@ class _Lattice:
                 if self._other((node[0] + di, node[1] + dj), k, me):
                     return False
         return True
+
+    def closer(self, node, to) -> bool:
+        """Whether driving from ``node`` to its neighbour ``to`` comes closer to a docked module that ``to``
+        lies within the clearance of (Chebyshev distance on the lattice: the squares' separation is
+        ``(d - 1) w``), which safety contract v2 allows only up to the clearance."""
+        for d in self.guard.get(to, ()):
+            if max(abs(to[0] - d[0]), abs(to[1] - d[1])) < max(abs(node[0] - d[0]), abs(node[1] - d[1])):
+                return True
+        return False
 
     def hold(self, node, k, me, table=None):
         (self.body if table is None else table)[(node, k)] = me
@@ -192,7 +211,25 @@ def clearance_moves(starts: dict, structure, kin, width: float, spacing: float |
         for n in lat.inside:
             if kd.query_ball_point(lat.xy(n), w * math.sqrt(2) - 1e-9, return_length=True):
                 closed.add(n)
+    off = [p for p in structure if lat.node(*p) is None]  # docked at another heading: its clearance too
+    if off:
+        kd, starts_at = cKDTree(np.array(off, dtype=float)), {lat.node(*starts[e][:2]) for e in agents}
+        for n in lat.inside - starts_at:
+            if kd.query_ball_point(lat.xy(n), w * math.sqrt(2) + float(kin.clearance), return_length=True):
+                closed.add(n)
     lat.closed = closed
+    # the clearance of safety contract v2 (``kin.clearance`` from every module in place, or no closer where
+    # a module starts closer, as its old neighbours do): nodes whose square lies within it of a docked one
+    reach = 1 + math.floor(float(kin.clearance) / w + 1e-9)  # Chebyshev distances d with (d - 1) w <= clearance
+    for p in structure:
+        d = lat.node(*p)
+        if d is None:
+            continue
+        for di in range(-reach, reach + 1):
+            for dj in range(-reach, reach + 1):
+                n = (d[0] + di, d[1] + dj)
+                if n in lat.inside and n not in closed:
+                    lat.guard.setdefault(n, []).append(d)
     lat.no_turn = set(closed) | {(i + di, j + dj) for i, j in on_lattice for di, dj in _NEIGHBOURS}
     if len(fixed):
         crowd = cKDTree(fixed).query_ball_point(np.array([lat.xy(n) for n in slots]), spacing - 1e-9,
@@ -341,7 +378,7 @@ def _search(lat, me, start, theta, goal, h, turn_steps):
         d = (1, 0) if axis == 0 else (0, 1)
         for sign in (1, -1):  # drive along the axis
             m = (node[0] + sign * d[0], node[1] + sign * d[1])
-            if m in lat.inside and lat.free(m, k, me) and lat.free(m, k + 1, me):
+            if m in lat.inside and lat.free(m, k, me) and lat.free(m, k + 1, me) and not lat.closer(node, m):
                 steps.append((m, axis, k + 1))
         if lat.can_turn(node, k, k + turn_steps, me) and lat.free(node, k + turn_steps, me):
             steps.append((node, 1 - axis, k + turn_steps))

@@ -27,6 +27,7 @@ from .primitives import TrackBuilder
 __all__ = ["axis_heading", "axis_of", "join_grid"]
 
 _PENETRATION = 2.5e-4  # m two moving squares may touch by: half the checker's allowance
+_REORDERS = 8  # times the legs are placed again with the one that could not join first
 
 def axis_heading(theta: float) -> float:
     """The heading along a grid axis nearest ``theta`` (rad, unwrapped)."""
@@ -61,7 +62,9 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
         step apart by clearance moves on their lattice
         (:func:`smores_cli.motion.clearance.clearance_moves`, to 2 w from every other
         body, else 3 w), and all legs start after them, with up to twice as
-        many slots.
+        many slots.  If that fails too, the legs are placed again with
+        the entity that could not join first (up to 8 times, up to twice as
+        many slots).
     structure : array_like, shape (k, 2), optional
         Centres of the modules in place (metres): clearance moves keep off them.
 
@@ -92,6 +95,15 @@ def join_grid(starts: dict, grid, kin, width: float, blocked: set, radius: float
         parked = {e: (prefix[e].pose if e in prefix else starts[e]) for e in ids}
         joined, stuck = _slots(ids, parked, prefix, t0, structure, grid, kin, width, blocked, radius, slot,
                                range(1, (2 if spacing else 1) * max_slots + 1))
+        if joined is not None:
+            return joined
+    # the legs are placed greedily in id order: one that finds every node and slot taken goes first next time
+    order, tried = list(ids), set()
+    while stuck not in tried and len(tried) < _REORDERS:
+        tried.add(stuck)
+        order = [stuck] + [e for e in order if e != stuck]
+        joined, stuck = _slots(order, starts, {}, 0.0, structure, grid, kin, width, blocked, radius, slot,
+                               range(1, 2 * max_slots + 1))
         if joined is not None:
             return joined
     raise PlanningError(f"module {stuck!r} cannot join the routing grid without coming closer than {width} m "
