@@ -113,6 +113,35 @@ def _explain(err) -> tuple[str, str | None]:
     return err.message, desc
 
 
+_ROUTES = {"type": "object", "additionalProperties": {"type": "array", "minItems": 1, "items": {
+    "type": "array", "minItems": 4, "maxItems": 4, "items": {"type": "number"}}}}
+"""The schema of a plan's ``routes`` (but its description) that :func:`_without_rows` tests by itself."""
+
+_NUMBER = frozenset((int, float))  # what JSON numbers load as; bool is not a JSON number
+
+
+def _without_rows(data, name: str):
+    """``data`` with each route cut to its first row, if every row meets the schema's ``routes``, else None.
+
+    jsonschema takes tens of microseconds a row (seconds for a 1000-module plan, a minute for 10,000
+    modules); this is the same test of ``_ROUTES`` in a plain loop.  Used only where the schema's ``routes``
+    is exactly ``_ROUTES`` and nothing else in it looks at the routes, so the rest is validated as before.
+    """
+    sub = schema(name).get("properties", {}).get("routes")
+    if not isinstance(sub, dict) or {k: v for k, v in sub.items() if k != "description"} != _ROUTES \
+            or not isinstance(data, dict) or type(data.get("routes")) is not dict:
+        return None
+    number = _NUMBER
+    for rows in data["routes"].values():
+        if type(rows) is not list or not rows:
+            return None
+        for row in rows:
+            if type(row) is not list or len(row) != 4 or type(row[0]) not in number or type(row[1]) not in number \
+                    or type(row[2]) not in number or type(row[3]) not in number:
+                return None
+    return {**data, "routes": {k: rows[:1] for k, rows in data["routes"].items()}}
+
+
 def check(data, name: str, source: Source, within: str = "") -> None:
     """Validate ``data`` against schema ``name``; ``within`` is where ``data`` sits in its document (e.g.
     ``deploy`` for a plan's deploy phase), the prefix of the fields named.
@@ -124,7 +153,10 @@ def check(data, name: str, source: Source, within: str = "") -> None:
     """
     import jsonschema.exceptions
 
-    err = jsonschema.exceptions.best_match(_validator(name).iter_errors(data))
+    light = _without_rows(data, name)
+    err = jsonschema.exceptions.best_match(_validator(name).iter_errors(data if light is None else light))
+    if err is not None and light is not None:  # reported as the whole document reads
+        err = jsonschema.exceptions.best_match(_validator(name).iter_errors(data))
     if err is None:
         return
     path = list(err.absolute_path)
