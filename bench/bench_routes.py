@@ -17,6 +17,10 @@ Run by ``make bench``.  Random valid instances come from
   on one instance per size as a child process: wall seconds (start-up, YAML,
   planning, routing, check, JSON), peak RSS from ``os.wait4``, the makespan
   and its ratio to :func:`tight_bound`.
+* **Table 3** (``--refusals``, ``--refusal-seeds`` instances each, in process,
+  ``-j`` processes; not in ``make bench``): how many random instances
+  ``smores_cli.planning.plan`` routes (pipelined) and which seeds it refuses,
+  each refusal's message on stderr.
 """
 
 from __future__ import annotations
@@ -134,6 +138,51 @@ def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
     print(f"\nAll sizes: median pipelined/paper {_median(pooled)} over {len(pooled)} instances.")
 
 
+def _routes_or_refusal(job) -> tuple:
+    """``(n, seed, None)`` if the instance is routed, else ``(n, seed, message)``."""
+    n, seed, helpers = job
+    try:
+        plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers or helpers_for(n)), routes=True)
+    except PlanningError as err:
+        return n, seed, str(err)
+    return n, seed, None
+
+
+def refusals(sizes, seeds: int, helpers, jobs: int) -> None:
+    """Table 3: instances routed and seeds refused per size (``jobs`` processes)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    work = [(n, seed, helpers) for n in sizes for seed in range(seeds)]
+    with ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else _InProcess() as pool:
+        results = list(pool.map(_routes_or_refusal, work))
+    print("| modules | instances | routed | refused (seeds) |")
+    print("|---:|---:|---:|---|")
+    for n in sizes:
+        mine = [(seed, msg) for m, seed, msg in results if m == n]
+        refused = [seed for seed, msg in mine if msg is not None]
+        for seed, msg in mine:
+            if msg is not None:
+                print(f"n={n} seed={seed}: {msg}", file=sys.stderr, flush=True)
+        print(f"| {n} | {len(mine)} | {len(mine) - len(refused)} | {', '.join(map(str, refused)) or '-'} |",
+              flush=True)
+
+
+class _InProcess:
+    """``map`` in this process, as a context manager (``-j 1``)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    @staticmethod
+    def map(fn, items):
+        for item in items:
+            print(f"refusals n={item[0]} seed={item[1]}", file=sys.stderr, flush=True)
+            yield fn(item)
+
+
 def _median(xs) -> str:
     return f"{statistics.median(xs):.2f}" if xs else "-"
 
@@ -183,11 +232,17 @@ def main(argv=None) -> int:
     parser.add_argument("--scale", default="100,300,1000", help="table 2 sizes ('' to skip)")
     parser.add_argument("--seed", type=int, default=0, help="table 2 instance seed")
     parser.add_argument("--helpers", type=int, default=None, help="helpers (default: one per 10 modules, >= 2)")
+    parser.add_argument("--refusals", default="", help="table 3 sizes (default: none)")
+    parser.add_argument("--refusal-seeds", type=int, default=30, help="table 3 instances per size")
+    parser.add_argument("-j", "--jobs", type=int, default=1, help="table 3 processes")
     args = parser.parse_args(argv)
     makespans([int(s) for s in args.sizes.split(",") if s], args.seeds, args.helpers, Kinematics())
     if args.scale:
         print()
         scaling([int(s) for s in args.scale.split(",")], args.seed, args.helpers)
+    if args.refusals:
+        print()
+        refusals([int(s) for s in args.refusals.split(",")], args.refusal_seeds, args.helpers, args.jobs)
     return 0
 
 

@@ -42,3 +42,30 @@ def test_a_failed_child_ends_a_benchmark_that_does_not_catch_it(bench, tmp_path,
         bench_plan.run_cli(child, tmp_path / "stderr.txt")
     assert isinstance(failed.value, bench_plan.ChildFailed)
     assert "no route" in capsys.readouterr().err
+
+
+def test_table_3_counts_routed_instances_and_names_the_refused_seeds(bench, monkeypatch, capsys):
+    _, bench_routes = bench
+    real = bench_routes.plan
+
+    def refuse_seed_1(topology, floor, **kwargs):
+        if len(topology.modules) == 6 and floor is refused_floor[0]:
+            raise bench_routes.PlanningError("module 3 finds no route")
+        return real(topology, floor, **kwargs)
+
+    refused_floor = [None]
+    floors = bench_routes.random_floor
+
+    def floor_of(n, seed, **kwargs):
+        f = floors(n, seed, **kwargs)
+        if n == 6 and seed == 1:
+            refused_floor[0] = f
+        return f
+
+    monkeypatch.setattr(bench_routes, "plan", refuse_seed_1)
+    monkeypatch.setattr(bench_routes, "random_floor", floor_of)
+    bench_routes.refusals([6, 8], seeds=3, helpers=2, jobs=1)
+    out, err = capsys.readouterr()
+    assert "| 6 | 3 | 2 | 1 |" in out
+    assert "| 8 | 3 | 3 | - |" in out
+    assert "n=6 seed=1: module 3 finds no route" in err

@@ -528,8 +528,9 @@ class _Planner:
             p2 = self.route_to(e2, g2, max(k_w, p1[-1][0]), _EFFORT)
             k = None if p2 is None else self.window(m, helper, max(k_w, p1[-1][0], p2[-1][0]), t_ready)
             self.unhold(first)
-            if k is None or k > k_stand or not res.open(g2, p2[-1][0], k, (e2,)) or not res.open(g1, p1[-1][0], k, (e1,)):
-                continue
+            if k is None or k > k_stand or not res.open(g2, p2[-1][0], k, (e2,)) \
+                    or not res.open(g1, p1[-1][0], k, (e1,)) or _passes(p1, g2, p2[-1][0], k):
+                continue  # (the first leg was routed before the second stood at its goal: it must not pass it)
             self.hold_path(e1, p1, k)
             self.hold_path(e2, p2, k)
             return {e1: p1, e2: p2}, k
