@@ -173,21 +173,24 @@ def test_progress_is_reported_once_per_action():
     assert calls == [(i, n) for i in range(1, n + 1)]
 
 
-@pytest.mark.parametrize("seed, fallback", [(1, "park_later"), (5, "in_turn")])
+@pytest.mark.parametrize("seed, fallback", [(1, "park_later"), (5, "in_turn"), (14, "evacuate")])
 def test_thousand_module_trees_once_refused_now_plan_safely(monkeypatch, seed, fallback):
-    """Two 1000-module random trees, one helper per ten (as ``bench_routes.py`` draws them), that were refused.
+    """Three 1000-module random trees, one helper per ten (as ``bench_routes.py`` draws them), that were refused.
     Seed 1: "helper 'H91' finds nowhere to park after pushing 498 home" (another manoeuvre held its node in the
     step it was back; it now stands there as part of its own manoeuvre until the node is free).  Seed 5: the
     module's and the helper's legs of 362's dock cross in a lane one module wide, so whichever was routed second
-    came late, forty times over (now one goes first and stands at its goal till the other is there).  The
+    came late, forty times over (now one goes first and stands at its goal till the other is there).  Seed 14:
+    "'H66' stands where module 469 docks to 272 and finds no way out of the build zone" (what was planned since
+    it parked shut it in a pocket of the zone; it now steps aside within the zone, where no module docks).  The
     fallback is used, and the plan passes the independent checker."""
     from smores_cli.motion.choreography import _Planner
 
     used, inner = [], getattr(_Planner, fallback)
 
-    def spy(self, *args):
-        out = inner(self, *args)
-        used.append(out is not None and out is not False)
+    def spy(self, *args, **kwargs):
+        out = inner(self, *args, **kwargs)
+        if fallback != "evacuate" or kwargs.get("anywhere"):
+            used.append(out is not None and out is not False)
         return out
 
     monkeypatch.setattr(_Planner, fallback, spy)

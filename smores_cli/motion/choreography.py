@@ -174,6 +174,7 @@ class _Planner:
             self.ent[e] = _Entity(nodes[e], axis_of(tb.pose[2]), self.k_join, tb)
             self.res.set_idle(e, nodes[e], self.k_join)
         final = [self.docked_nodes(t) for t in self.target.values()]
+        self.built = set().union(*(f[0] for f in final))  # the nodes the finished structure holds
         free = _reachable(grid, *(set().union(*(f[i] for f in final)) for i in range(3)))
         for e in sorted(self.ent, key=id_key):
             if (self.ent[e].node, self.ent[e].axis) not in free:  # shut in by the finished structure
@@ -192,8 +193,13 @@ class _Planner:
         _, ent.node, ent.axis = path[-1]
         return first
 
-    def evacuate(self, e, avoid: set) -> bool:
+    def evacuate(self, e, avoid: set, anywhere: bool = False) -> bool:
         """Send idle ``e`` to the nearest parking node out of the build zone it can reach; False if none.
+
+        With ``anywhere`` the parking node may lie in the build zone, where the
+        finished structure does not stand (the fallback for ``e`` shut in a pocket of
+        the zone by what was planned since it went idle: a step aside out of
+        ``avoid``, and another action may move it again later).
 
         The six nearest parking nodes are tried one by one (A*); failing that,
         one search heads for any of the 64 nearest, guided by the distance
@@ -207,7 +213,8 @@ class _Planner:
         cands = []
         for v, _ in breadth_first(grid, ent.node, lambda v: v not in res.structure, walls=res.walls):
             d = res.idle.get(v)
-            if v != ent.node and v not in self.zone and v not in avoid and (d is None or d[0] == e) \
+            if v != ent.node and (v not in self.built if anywhere else v not in self.zone) and v not in avoid \
+                    and (d is None or d[0] == e) \
                     and res.forever_free(v, ent.since, (e,)):  # nobody passes there later either
                 cands.append(v)
                 if len(cands) == 64:
@@ -421,7 +428,8 @@ class _Planner:
         owners = (m,) if helper is None else (m, helper)
         for node in sorted(n for n in self.footprint[m] if n < grid.size):
             d = res.idle.get(node)
-            if d is not None and d[0] not in owners and not self.evacuate(d[0], self.footprint[m]):
+            if d is not None and d[0] not in owners and not self.evacuate(d[0], self.footprint[m]) \
+                    and not self.evacuate(d[0], self.footprint[m], anywhere=True):
                 raise PlanningError(f"{d[0]!r} stands where module {m!r} docks to {act.to!r} and finds no way out "
                                     "of the build zone", field="groups")
         movers = [m] if helper is None else [m, helper]
