@@ -141,6 +141,7 @@ def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
 def _routes_or_refusal(job) -> tuple:
     """``(n, seed, None)`` if the instance is routed, else ``(n, seed, message)``."""
     n, seed, helpers = job
+    print(f"refusals n={n} seed={seed}", file=sys.stderr, flush=True)
     try:
         plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers or helpers_for(n)), routes=True)
     except PlanningError as err:
@@ -153,34 +154,20 @@ def refusals(sizes, seeds: int, helpers, jobs: int) -> None:
     from concurrent.futures import ProcessPoolExecutor
 
     work = [(n, seed, helpers) for n in sizes for seed in range(seeds)]
-    with ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else _InProcess() as pool:
-        results = list(pool.map(_routes_or_refusal, work))
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(_routes_or_refusal, work))
+    else:
+        results = [_routes_or_refusal(job) for job in work]
     print("| modules | instances | routed | refused (seeds) |")
     print("|---:|---:|---:|---|")
     for n in sizes:
         mine = [(seed, msg) for m, seed, msg in results if m == n]
         refused = [seed for seed, msg in mine if msg is not None]
-        for seed, msg in mine:
-            if msg is not None:
-                print(f"n={n} seed={seed}: {msg}", file=sys.stderr, flush=True)
+        for seed in refused:
+            print(f"n={n} seed={seed}: {dict(mine)[seed]}", file=sys.stderr, flush=True)
         print(f"| {n} | {len(mine)} | {len(mine) - len(refused)} | {', '.join(map(str, refused)) or '-'} |",
               flush=True)
-
-
-class _InProcess:
-    """``map`` in this process, as a context manager (``-j 1``)."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    @staticmethod
-    def map(fn, items):
-        for item in items:
-            print(f"refusals n={item[0]} seed={item[1]}", file=sys.stderr, flush=True)
-            yield fn(item)
 
 
 def _median(xs) -> str:

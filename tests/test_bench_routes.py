@@ -46,24 +46,22 @@ def test_a_failed_child_ends_a_benchmark_that_does_not_catch_it(bench, tmp_path,
 
 def test_table_3_counts_routed_instances_and_names_the_refused_seeds(bench, monkeypatch, capsys):
     _, bench_routes = bench
-    real = bench_routes.plan
+    real_floor, real_plan = bench_routes.random_floor, bench_routes.plan
+    refused = []
 
-    def refuse_seed_1(topology, floor, **kwargs):
-        if len(topology.modules) == 6 and floor is refused_floor[0]:
-            raise bench_routes.PlanningError("module 3 finds no route")
-        return real(topology, floor, **kwargs)
-
-    refused_floor = [None]
-    floors = bench_routes.random_floor
-
-    def floor_of(n, seed, **kwargs):
-        f = floors(n, seed, **kwargs)
-        if n == 6 and seed == 1:
-            refused_floor[0] = f
+    def floor_of(n, seed, **kwargs):  # remember the floor of instance (6, 1), which the planner refuses
+        f = real_floor(n, seed, **kwargs)
+        if (n, seed) == (6, 1):
+            refused.append(f)
         return f
 
-    monkeypatch.setattr(bench_routes, "plan", refuse_seed_1)
+    def plan_or_refuse(topology, floor, **kwargs):
+        if any(floor is f for f in refused):
+            raise bench_routes.PlanningError("module 3 finds no route")
+        return real_plan(topology, floor, **kwargs)
+
     monkeypatch.setattr(bench_routes, "random_floor", floor_of)
+    monkeypatch.setattr(bench_routes, "plan", plan_or_refuse)
     bench_routes.refusals([6, 8], seeds=3, helpers=2, jobs=1)
     out, err = capsys.readouterr()
     assert "| 6 | 3 | 2 | 1 |" in out

@@ -41,6 +41,7 @@ Both keep the root's LEFT/RIGHT docks before its TOP/BOTTOM approaches.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import replace
@@ -174,11 +175,15 @@ class _Planner:
             self.ent[e] = _Entity(nodes[e], axis_of(tb.pose[2]), self.k_join, tb)
             self.res.set_idle(e, nodes[e], self.k_join)
         final = [self.docked_nodes(t) for t in self.target.values()]
-        self.built = set().union(*(f[0] for f in final))  # the nodes the finished structure holds
         free = _reachable(grid, *(set().union(*(f[i] for f in final)) for i in range(3)))
         for e in sorted(self.ent, key=id_key):
             if (self.ent[e].node, self.ent[e].axis) not in free:  # shut in by the finished structure
                 self.evacuate(e, set())
+
+    @functools.cached_property
+    def built(self) -> set:
+        """The nodes the finished structure holds (worked out when first needed: a fallback's)."""
+        return set().union(*(self.docked_nodes(t)[0] for t in self.target.values()))
 
     def docked_nodes(self, target) -> tuple:
         """(held nodes, walled edges, no-turn nodes) of a docked module at ``target``: where a grid module
