@@ -15,7 +15,9 @@ collision-free timing is kept however long an action takes:
 * *pose adjustment* (Sec. 5.3.2): at the staging point the module runs Eq. 6
   (``y'``, ``theta'``; TOP/BOTTOM docks) or its counterpart (``x'``,
   ``theta'``; LEFT/RIGHT docks, before its helper comes) until aligned; a
-  helper aligns itself to the module it is to lift;
+  helper aligns itself to the module it is to lift.  The laws steer by the
+  motion-capture pose low-passed over the adjustment (:data:`ALIGN_FILTER`),
+  the log keeps the measured offsets;
 * *approach* (Sec. 5.3.3): the face is energised and the route's straight last
   leg is followed with the heading held;
 * *the structure's frame*: a structure gets pushed a few millimetres on the
@@ -76,6 +78,7 @@ CONTROL_HZ = 40.0  # command loop (Sec. 3: ~40 Hz UDP exchange)
 POSE_LOG_HZ = 20.0  # /modules/<id>/pose and /tf
 SCENE_LOG_HZ = 2.0  # /scene
 ALIGN_TIMEOUT = 6.0  # s of pose adjustment before the action retries
+ALIGN_FILTER = 0.25  # per control period: weight of a new sample in the pose that pose adjustment steers by
 SETTLE_RATE = 0.1  # per control period: weight of a new sample in a docked module's averaged pose
 FRAME_RADIUS = 0.3  # m: docked modules whose targets lie this near a module's target give its structure frame
 CONFIRM_WAIT = 2.0  # s past the planned dock before a dock counts as missed
@@ -360,9 +363,10 @@ class _Runner:
         kin, now = self.kin, self.fleet.time()
         m = st["m"]
         if st["mode"] == "align":
+            if self.log is not None:  # the log has the measured offsets (Fig. 12a), the law the filtered ones
+                self.log.alignment(now, who, *aligned(pose, st["goal"], st["axis"])[1:], st["axis"], phase="adjust")
+            pose = self._filtered(st, pose)
             done, xp, yp, thp = aligned(pose, st["goal"], st["axis"], tol_offset=0.003, tol_heading=0.02)
-            if self.log is not None:
-                self.log.alignment(now, who, xp, yp, thp, st["axis"], phase="adjust")
             st["ok"] = st["ok"] + 1 if done else 0
             off = yp if st["axis"] == "y" else xp
             if st["ok"] >= 3 or (now - st["since"] > ALIGN_TIMEOUT and abs(off) <= 0.006 and abs(thp) <= 0.05):
@@ -395,7 +399,7 @@ class _Runner:
             ref = st["stage"]
             dist = math.hypot(pose[0] - ref[0], pose[1] - ref[1])
             if dist < 0.003 or now - st["since"] > 6.0 * self._span(st) / max(kin.cell, 1e-9):
-                st.update(mode="align", since=now, ok=0)
+                st.update(mode="align", since=now, ok=0, filtered=None)
                 return 0.0, 0.0
             return clip(*track(pose, Reference(ref[0], ref[1], ref[2], 0.0, 0.0)), kin.approach_speed, kin.turn_rate)
         if st["mode"] == "again":
@@ -407,6 +411,23 @@ class _Runner:
                 return self._retry(who, m, f"no {st['what']} connection")
             return self._approach_ref(who, st, pose)
         raise AssertionError(st["mode"])  # pragma: no cover
+
+    @staticmethod
+    def _filtered(st, pose):
+        """The pose that pose adjustment steers by and tests (x, y, theta): the motion-capture samples since
+        the adjustment began, low-passed with weight :data:`ALIGN_FILTER` (at 40 Hz a time constant of about
+        0.1 s).
+
+        Eq. 6 and its backing-away law turn a lateral offset of a few millimetres
+        into a heading demand of up to 0.3 rad; fed raw samples with 2 mm of noise
+        they chase the noise, flip between backing away and turning on the spot,
+        and the heading never settles within the acceptance before the timeout.
+        """
+        new = (pose[0], pose[1], math.cos(pose[2]), math.sin(pose[2]))
+        old = st.get("filtered")
+        f = new if old is None else tuple(o + ALIGN_FILTER * (n - o) for o, n in zip(old, new))
+        st["filtered"] = f
+        return f[0], f[1], math.atan2(f[3], f[2])
 
     def _log_approach(self, who, pose):
         """Log ``who``'s pose in its goal frame while it approaches (Sec. 5.3.3, Fig. 12b), every control tick."""
