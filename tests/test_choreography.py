@@ -197,3 +197,36 @@ def test_thousand_module_trees_once_refused_now_plan_safely(monkeypatch, seed, f
     p = plan(random_topology(1000, seed), random_floor(1000, seed, helpers=100), routes=True)
     assert True in used
     assert check_plan(p) == ()
+
+
+
+def test_the_helpers_tried_when_a_helper_finds_no_way_are_the_nearest_round_the_structure():
+    """When the legs of a helped dock one after the other fail with its helper (the 2000-module random tree of seed
+    2 in ``bench_routes.py``: the helper free earliest stood 87 steps away round the structure, past a row of
+    parked helpers, while others stood three steps from the node), the planner tries them again with the other
+    helpers nearest to the helper's node round the structure in place (breadth first here), at most four, the
+    unreachable ones not at all."""
+    from smores_cli.core.model import id_key
+    from smores_cli.motion.choreography import _OTHERS, _Planner
+    from smores_cli.motion.spacetime import breadth_first
+
+    p = plan(random_topology(30, 3), random_floor(30, 3, helpers=8))
+    planner = _Planner(p, Kinematics(), "pipelined")
+    planner.prepare()
+    res, grid = planner.res, planner.grid
+    checked = 0
+    for k in (0, 10**6):  # before anything is docked, and with the whole structure in place
+        for m, lane in sorted(planner.order.lanes.items(), key=lambda x: id_key(x[0])):
+            if lane.helper_node is None:
+                continue
+            first = planner.helpers[-1]
+            tried = planner.helpers_to_try(first, lane.helper_node, k, lambda h: (0, id_key(h)))
+            steps = {}
+            for u, prev in breadth_first(grid, lane.helper_node, lambda v, k=k: res.structure.get(v, k + 1) > k,
+                                         walls=res.walls_at(k)):
+                steps[u] = 0 if prev[u] is None else steps[prev[u]] + 1
+            want = sorted((h for h in planner.helpers if h != first and planner.ent[h].node in steps),
+                          key=lambda h: (steps[planner.ent[h].node], id_key(h)))[:_OTHERS]
+            assert tried == [first] + want, m
+            checked += want != sorted(want, key=id_key)  # nearest first is not the id order
+    assert checked

@@ -84,6 +84,7 @@ _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
 _EFFORT = 8  # at most this many times the expansions for a module that keeps finding no route
 _STAND = 400  # steps a leg may stand at its goal for its partner's (:meth:`_Planner.in_turn`)
+_OTHERS = 4  # other helpers :meth:`_Planner.in_turn` tries when the action's helper finds no way
 SIDE_CLEARANCE = 0.01  # m between the squares of two manoeuvres at the same time
 
 
@@ -505,14 +506,33 @@ class _Planner:
             k_from = k_w + 1 + 4 * attempt
             effort = min(2 * effort, _EFFORT)  # and a longer search for the way there
         else:
-            found = None if helper is None else self.in_turn(m, helper, max(k_first, self.ent[helper].since),
-                                                             t_ready, k_barrier)
+            found = None
+            for h in ([] if helper is None else self.helpers_to_try(helper, lane.helper_node, k_first, eta)):
+                found = self.in_turn(m, h, max(k_first, self.ent[h].since), t_ready, k_barrier)
+                if found is not None:
+                    helper = h
+                    break
             if found is None:
                 raise PlanningError(f"module {m!r} finds no collision-free route to dock to {act.to!r} "
                                     "(tried waiting, later windows, pushing idle modules aside and one leg "
-                                    "after the other)", field="groups")
+                                    "after the other, also with other helpers)", field="groups")
             paths, k_w = found
         return self.commit(m, helper, paths, k_w, t_ready)
+
+    def helpers_to_try(self, helper, node, k, eta) -> list:
+        """The helpers :meth:`in_turn` tries for a helped action whose helper finds no way: ``helper`` first,
+        then the :data:`_OTHERS` others nearest to the helper's ``node`` around the structure in place at step
+        ``k`` (then by ``eta``; unreachable ones not at all).
+
+        The helper that is free earliest can stand on the far side of a row of
+        parked modules while others, busy a little longer, stand beside the
+        node (the 2000-module tree of seed 2 in ``bench_routes.py``).
+        """
+        res = self.res
+        field = distance_field(self.grid, node, (v for v, s in res.structure.items() if s <= k), res.walls_at(k))
+        others = sorted(((field[self.ent[h].node], eta(h), h) for h in self.helpers
+                         if h != helper and field[self.ent[h].node] >= 0), key=lambda x: x[:2])
+        return [helper] + [h for _, _, h in others[:_OTHERS]]
 
     def in_turn(self, m, helper, k_from, t_ready, k_barrier):
         """The two legs of a helped action one after the other: ``(paths, k_w)``, or ``None``.
