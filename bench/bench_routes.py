@@ -164,8 +164,9 @@ def refusals(sizes, seeds: int, helpers, jobs: int) -> None:
     for n in sizes:
         mine = [(seed, msg) for m, seed, msg in results if m == n]
         refused = [seed for seed, msg in mine if msg is not None]
-        for seed in refused:
-            print(f"n={n} seed={seed}: {dict(mine)[seed]}", file=sys.stderr, flush=True)
+        for seed, msg in mine:
+            if msg is not None:
+                print(f"n={n} seed={seed}: {msg}", file=sys.stderr, flush=True)
         print(f"| {n} | {len(mine)} | {len(mine) - len(refused)} | {', '.join(map(str, refused)) or '-'} |",
               flush=True)
 

@@ -199,7 +199,6 @@ def test_thousand_module_trees_once_refused_now_plan_safely(monkeypatch, seed, f
     assert check_plan(p) == ()
 
 
-
 def test_the_helpers_tried_when_a_helper_finds_no_way_are_the_nearest_round_the_structure():
     """When the legs of a helped dock one after the other fail with its helper (the 2000-module random tree of seed
     2 in ``bench_routes.py``: the helper free earliest stood 87 steps away round the structure, past a row of

@@ -317,26 +317,19 @@ def test_docked_and_waiting_modules_are_left_be_and_a_nudged_one_goes_back(route
     assert math.dist(before[:2], after[:2]) < 0.002  # back on its place, within the quiet tolerance
 
 
-def test_pose_adjustment_under_motion_capture_noise_settles_without_a_retry():
+def test_pose_adjustment_under_motion_capture_noise_settles_without_a_retry(tmp_path):
     """With the assembly benchmark's motion-capture noise (2 mm, 0.01 rad) every pose adjustment of a 20-module
     tree ends aligned within its timeout: the laws steer by a low-passed pose.  Fed the raw samples, the
     backing-away law chased the noise (a 3 mm offset asks for a 0.3 rad heading), the heading never settled and
     one adjustment of this run timed out ("not aligned") and retried."""
+    from smores_cli.io.runlog import RunLog, read_run
+
     p = plan(random_topology(20, 0), random_floor(20, 0, helpers=4), routes=True)
     fleet = _fleet(p, seed=0, pose_noise=0.002, heading_noise=0.01)
-
-    class Events:
-        def __init__(self):
-            self.events = []
-
-        def event(self, t, kind, message, module=None, level=2):
-            self.events.append((kind, message))
-
-        def __getattr__(self, name):  # the log's other channels: not looked at here
-            return lambda *args, **kwargs: None
-
-    log = Events()
-    outcome = execute(p, fleet, log=log, max_time=3 * p.choreography.makespan + 120)
+    path = tmp_path / "run.mcap"
+    with RunLog(path, fleet.ids(), helpers=p.assignment.floor.helpers.ids) as log:
+        outcome = execute(p, fleet, log=log, max_time=3 * p.choreography.makespan + 120)
     _assert_assembled(p, outcome, fleet)
-    assert [m for kind, m in log.events if kind == "retry"] == []
-    assert sum(kind == "aligned" for kind, _ in log.events) >= 20  # every module (and helper) adjusted
+    events = read_run(path).events
+    assert [e for e in events if e["kind"] == "retry"] == []
+    assert sum(e["kind"] == "aligned" for e in events) >= 20  # every module (and helper) adjusted

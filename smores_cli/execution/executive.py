@@ -121,6 +121,18 @@ class Outcome:
     final_poses: dict = field(default_factory=dict)
 
 
+def _low_pass(old, pose, weight: float) -> tuple:
+    """``old`` (x, y, cos theta, sin theta, or ``None`` at the first sample) moved towards ``pose`` (x, y,
+    theta) by ``weight``: an exponential average that keeps the heading's wrap-around out of it."""
+    new = (pose[0], pose[1], math.cos(pose[2]), math.sin(pose[2]))
+    return new if old is None else tuple(o + weight * (n - o) for o, n in zip(old, new))
+
+
+def _pose_of(v) -> tuple:
+    """(x, y, theta) of a :func:`_low_pass` average."""
+    return v[0], v[1], math.atan2(v[3], v[2])
+
+
 def _lead(start, goal) -> float:
     """+1 if driving from ``start`` to ``goal`` (x, y, theta) is forwards along the goal's heading, else -1."""
     c, s = math.cos(goal[2]), math.sin(goal[2])
@@ -255,8 +267,7 @@ class _Runner:
         return frame_onto((st.x, st.y, st.theta), (x, y, st.theta + math.remainder(th - st.theta, 2 * math.pi)))
 
     def _settled_pose(self, k):
-        v = self.settled[k]
-        return (v[0], v[1], math.atan2(v[3], v[2]))
+        return _pose_of(self.settled[k])
 
     def _axis(self, who, m):
         return "x" if who == m and self.actions[m].face.is_side else "y"
@@ -423,11 +434,8 @@ class _Runner:
         they chase the noise, flip between backing away and turning on the spot,
         and the heading never settles within the acceptance before the timeout.
         """
-        new = (pose[0], pose[1], math.cos(pose[2]), math.sin(pose[2]))
-        old = st.get("filtered")
-        f = new if old is None else tuple(o + ALIGN_FILTER * (n - o) for o, n in zip(old, new))
-        st["filtered"] = f
-        return f[0], f[1], math.atan2(f[3], f[2])
+        st["filtered"] = _low_pass(st.get("filtered"), pose, ALIGN_FILTER)
+        return _pose_of(st["filtered"])
 
     def _log_approach(self, who, pose):
         """Log ``who``'s pose in its goal frame while it approaches (Sec. 5.3.3, Fig. 12b), every control tick."""
@@ -562,9 +570,7 @@ class _Runner:
             q = poses.get(e)
             if q is None:
                 continue
-            new = (q[0], q[1], math.cos(q[2]), math.sin(q[2]))
-            old = self.settled.get(e)
-            self.settled[e] = new if old is None else tuple(o + SETTLE_RATE * (n - o) for o, n in zip(old, new))
+            self.settled[e] = _low_pass(self.settled.get(e), q, SETTLE_RATE)
 
     def _finished(self) -> bool:
         done = len(self.docked) - 1 - len(self.in_place) == len(self.actions)

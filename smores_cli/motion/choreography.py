@@ -186,6 +186,12 @@ class _Planner:
         """The nodes the finished structure holds (worked out when first needed: a fallback's)."""
         return set().union(*(self.docked_nodes(t)[0] for t in self.target.values()))
 
+    def field_at(self, goals, k) -> list:
+        """A :func:`distance_field` to ``goals`` (a node or nodes) around the structure in place at step ``k``
+        and its walls."""
+        res = self.res
+        return distance_field(self.grid, goals, (v for v, s in res.structure.items() if s <= k), res.walls_at(k))
+
     def docked_nodes(self, target) -> tuple:
         """(held nodes, walled edges, no-turn nodes) of a docked module at ``target``: where a grid module
         would come within the clearance of its square standing, driving, or turning in place."""
@@ -230,8 +236,8 @@ class _Planner:
                  for p in cands[:6])
         path = next((p for p in paths if p is not None), None)
         if path is None and cands:
-            since, built = ent.since, res.structure
-            field = distance_field(grid, cands, (v for v, k in built.items() if k <= since), res.walls_at(since))
+            since = ent.since
+            field = self.field_at(cands, since)
             if field[ent.node] >= 0:
                 for cap, weight in ((30000, 1.0), (120000, _WEIGHT)):
                     path = search(res, grid, e, ent.node, ent.axis, since, frozenset(cands),
@@ -401,9 +407,7 @@ class _Planner:
             if best is not None:
                 return best
             # the structure in place when it leaves at the latest is there all the way: a sharper field
-            since, built = max(ent.since, k_w - est - di - dj), res.structure
-            field = self.fields[goal] = distance_field(self.grid, goal, (v for v, k in built.items() if k <= since),
-                                                       res.walls_at(since))
+            field = self.fields[goal] = self.field_at(goal, max(ent.since, k_w - est - di - dj))
         if field[ent.node] < 0:
             return None
         best = attempt(30000, 2, field, weight=_WEIGHT)
@@ -528,8 +532,7 @@ class _Planner:
         parked modules while others, busy a little longer, stand beside the
         node (the 2000-module tree of seed 2 in ``bench_routes.py``).
         """
-        res = self.res
-        field = distance_field(self.grid, node, (v for v, s in res.structure.items() if s <= k), res.walls_at(k))
+        field = self.field_at(node, k)
         others = sorted(((field[self.ent[h].node], eta(h), h) for h in self.helpers
                          if h != helper and field[self.ent[h].node] >= 0), key=lambda x: x[:2])
         return [helper] + [h for _, _, h in others[:_OTHERS]]
