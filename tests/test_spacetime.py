@@ -89,8 +89,8 @@ def test_a_smaller_clearance_radius_would_not_keep_edges_w_away():
     assert min(np.linalg.norm(q - a), np.linalg.norm(q - b)) == pytest.approx(clearance_radius(w, c), abs=1e-5)
 
 
-def _bfs(grid, goals, blocked):
-    """Oracle: plain breadth-first distances on the 4-neighbour grid."""
+def _bfs(grid, goals, blocked, walls=()):
+    """Oracle: plain breadth-first distances on the 4-neighbour grid (not across ``walls``, pairs u < v)."""
     dist = {g: 0 for g in goals}
     frontier = list(goals)
     while frontier:
@@ -99,7 +99,7 @@ def _bfs(grid, goals, blocked):
             i, j = grid.ij(u)
             for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
                 v = grid.node(i + di, j + dj)
-                if v is not None and v not in dist and v not in blocked:
+                if v is not None and v not in dist and v not in blocked and (min(u, v), max(u, v)) not in walls:
                     dist[v] = dist[u] + 1
                     nxt.append(v)
         frontier = nxt
@@ -115,6 +115,17 @@ def test_distance_field_is_breadth_first_around_blocked_nodes(seed, density, goa
     seeds = {int(g) for g in rng.choice(grid.size, size=goals, replace=False)}
     goal = next(iter(seeds)) if goals == 1 else seeds
     assert distance_field(grid, goal, blocked) == _bfs(grid, sorted(seeds), blocked - seeds)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10**6), st.floats(0.0, 0.3), st.floats(0.0, 0.6))
+def test_distance_field_does_not_cross_walls(seed, density, walled):
+    rng = np.random.default_rng(seed)
+    grid = Grid(0.1, (-2, -3), (4, 5))  # not square: rows and columns of edges are numbered apart
+    blocked = {n for n in range(grid.size) if rng.random() < density}
+    walls = {(int(u), int(v)) for u, v in zip(*grid.edges()) if rng.random() < walled}
+    goal = int(rng.integers(grid.size))
+    assert distance_field(grid, goal, blocked, walls) == _bfs(grid, [goal], blocked - {goal}, walls)
 
 
 def _wall():

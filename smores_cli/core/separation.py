@@ -256,7 +256,9 @@ def _branch_and_bound(seg: Segments, width: float, threshold, resolution: float 
     idx = np.arange(n)
     u0, u1 = np.zeros(n), np.ones(n)
     s0 = value(idx, u0)
-    s1 = np.where(lip > 0, value(idx, u1), s0)
+    s1 = s0.copy()  # a piece on which neither body moves has one value (most pieces: bodies standing by)
+    moves = np.flatnonzero(lip > 0)
+    s1[moves] = value(moves, u1[moves])
     worst = np.full(n, np.inf)
     at = np.zeros(n)
     while len(idx):

@@ -39,6 +39,8 @@ Binder, B., Beck, F., Konig, F., Bader, M. (2019). Multi robot route planning
 (MRRP): extended spatial-temporal prioritized planning.  IROS.
 Pohl, I. (1970). Heuristic search viewed as path finding in a graph.
 Artificial Intelligence 1(3-4).
+Wyllie, J. C. (1979). The complexity of parallel computations.  PhD thesis,
+Cornell University (pointer jumping).
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from collections import deque
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import breadth_first_order
 
 from smores_cli.core import point_path_distance
 
@@ -97,6 +99,20 @@ class Grid:
             v = np.concatenate([ids[1:, :].ravel(), ids[:, 1:].ravel()])
             self._edges = (u, v)
         return self._edges
+
+    def edge_index(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Index in :meth:`edges` of each pair of neighbouring nodes ``u < v`` (int arrays)."""
+        nj = self.nj
+        return np.where(v - u == nj, u, (self.ni - 1) * nj + (u // nj) * (nj - 1) + u % nj)
+
+    @functools.cached_property
+    def arcs(self) -> tuple:
+        """``(tail, head, edge)``: every pair of neighbouring nodes both ways, sorted by tail (then head), as a
+        CSR graph's rows are, and the index of the pair in :meth:`edges` (int arrays)."""
+        u, v = self.edges()
+        tail, head = np.concatenate([u, v]), np.concatenate([v, u])
+        order = np.lexsort((head, tail))
+        return tail[order], head[order], order % len(u)
 
     def node(self, i: int, j: int) -> int | None:
         """The node at lattice ``(i, j)``, or ``None`` outside the grid."""
@@ -210,25 +226,42 @@ def breadth_first(grid: Grid, start: int, passable, walls=None):
 
 def distance_field(grid: Grid, goals, blocked, walls=()) -> list:
     """Steps from every node to the nearest of ``goals`` (a node or nodes) avoiding the ``blocked`` nodes
-    (breadth first, scipy's csgraph); -1 where none can be reached.
+    and not across ``walls`` (pairs u < v) (breadth first, scipy's csgraph); -1 where none can be reached.
 
     With ``blocked`` holding only what stays blocked for the rest of a search
     (structure already in place), the field is an admissible heuristic for
     :func:`search` and its unreachable nodes can be pruned.
     """
     seeds = [goals] if isinstance(goals, int) else sorted(goals)
-    ok = np.ones(grid.size, dtype=bool)
+    size = grid.size
+    ok = np.ones(size, dtype=bool)
     ok[np.fromiter(blocked, dtype=np.intp)] = False
     ok[seeds] = True
-    u, v = grid.edges()
-    keep = ok[u] & ok[v]
+    tail, head, edge = grid.arcs  # both ways and sorted by tail: the CSR rows are built, not sorted, per field
+    keep = ok[tail] & ok[head]
     if walls:
-        wall = np.array(sorted(walls), dtype=np.int64).reshape(-1, 2)
-        key = np.minimum(u, v).astype(np.int64) * grid.size + np.maximum(u, v)
-        keep &= ~np.isin(key, wall[:, 0] * grid.size + wall[:, 1])
-    graph = csr_matrix((np.ones(int(keep.sum())), (u[keep], v[keep])), shape=(grid.size, grid.size))
-    dist = dijkstra(graph, directed=False, unweighted=True, indices=seeds, min_only=True)
-    return np.where(np.isfinite(dist), dist, -1).astype(int).tolist()
+        wall = np.array(list(walls), dtype=np.int64).reshape(-1, 2)
+        open_ = np.ones(len(grid.edges()[0]), dtype=bool)
+        open_[grid.edge_index(wall[:, 0], wall[:, 1])] = False
+        keep &= open_[edge]
+    # one node more, numbered size, with an arc to every seed: the tree of a breadth-first search from it
+    indptr = np.zeros(size + 2, dtype=np.int64)
+    np.cumsum(np.bincount(tail[keep], minlength=size), out=indptr[1:size + 1])
+    indptr[size + 1] = indptr[size] + len(seeds)
+    heads = np.concatenate([head[keep], np.asarray(seeds, dtype=head.dtype)])
+    graph = csr_matrix((np.ones(len(heads)), heads, indptr), shape=(size + 1, size + 1))
+    _, pred = breadth_first_order(graph, size, directed=True, return_predecessors=True)
+    # a node's depth in that tree is its steps to the nearest seed, plus one: by pointer jumping (Wyllie
+    # 1979), log2 of the deepest depth rounds; nodes not reached (and the extra node) keep depth 0
+    up = np.where(pred >= 0, pred, np.arange(size + 1))
+    depth = (pred >= 0).astype(np.int64)
+    while True:
+        depth += depth[up]
+        nxt = up[up]
+        if np.array_equal(nxt, up):
+            break
+        up = nxt
+    return (depth[:size] - 1).tolist()
 
 
 class Reservations:
