@@ -128,6 +128,22 @@ def test_distance_field_does_not_cross_walls(seed, density, walled):
     assert distance_field(grid, goal, blocked, walls) == _bfs(grid, [goal], blocked - {goal}, walls)
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 30), st.integers(0, 12)), max_size=40),
+       st.integers(0, 13))
+def test_structure_and_walls_at_a_step_are_those_added_by_then(adds, k):
+    """The arrays the distance fields read agree with the tables the search reads, also when a later add
+    lowers the first step of a node or wall already there."""
+    res = Reservations(40)
+    for walls, node, since in adds:
+        if walls:
+            res.add_walls([(node, node + 1)], since)
+        else:
+            res.add_structure([node], since)
+    assert set(res.structure_at(k).tolist()) == {n for n, s in res.structure.items() if s <= k}
+    assert {tuple(e) for e in res.walled_at(k).tolist()} == res.walls_at(k)
+
+
 def _wall():
     """A 7 x 7 grid with a wall across the middle row, open at its right end."""
     grid = Grid(0.1, (0, 0), (6, 6))

@@ -190,7 +190,7 @@ class _Planner:
         """A :func:`distance_field` to ``goals`` (a node or nodes) around the structure in place at step ``k``
         and its walls."""
         res = self.res
-        return distance_field(self.grid, goals, (v for v, s in res.structure.items() if s <= k), res.walls_at(k))
+        return distance_field(self.grid, goals, res.structure_at(k), res.walled_at(k))
 
     def docked_nodes(self, target) -> tuple:
         """(held nodes, walled edges, no-turn nodes) of a docked module at ``target``: where a grid module

@@ -227,6 +227,8 @@ def breadth_first(grid: Grid, start: int, passable, walls=None):
 def distance_field(grid: Grid, goals, blocked, walls=()) -> list:
     """Steps from every node to the nearest of ``goals`` (a node or nodes) avoiding the ``blocked`` nodes
     and not across ``walls`` (pairs u < v) (breadth first, scipy's csgraph); -1 where none can be reached.
+    ``blocked`` is an iterable of nodes or an int array, ``walls`` a collection of pairs or an int array of
+    shape (n, 2) (:meth:`Reservations.structure_at`, :meth:`Reservations.walled_at`).
 
     With ``blocked`` holding only what stays blocked for the rest of a search
     (structure already in place), the field is an admissible heuristic for
@@ -235,12 +237,12 @@ def distance_field(grid: Grid, goals, blocked, walls=()) -> list:
     seeds = [goals] if isinstance(goals, int) else sorted(goals)
     size = grid.size
     ok = np.ones(size, dtype=bool)
-    ok[np.fromiter(blocked, dtype=np.intp)] = False
+    ok[blocked if isinstance(blocked, np.ndarray) else np.fromiter(blocked, dtype=np.intp)] = False
     ok[seeds] = True
     tail, head, edge = grid.arcs  # both ways and sorted by tail: the CSR rows are built, not sorted, per field
     keep = ok[tail] & ok[head]
-    if walls:
-        wall = np.array(list(walls), dtype=np.int64).reshape(-1, 2)
+    if len(walls):
+        wall = walls if isinstance(walls, np.ndarray) else np.array(list(walls), dtype=np.int64).reshape(-1, 2)
         open_ = np.ones(len(grid.edges()[0]), dtype=bool)
         open_[grid.edge_index(wall[:, 0], wall[:, 1])] = False
         keep &= open_[edge]
@@ -295,6 +297,8 @@ class Reservations:
         self.idle: dict = {}       # node -> (owner, since)
         self.idle_at: dict = {}    # owner -> node
         self.structure: dict = {}  # node -> first step it is held for ever
+        # every lowering of a wall's or a structure node's first step, in order: (u, v, since), (node, since)
+        self._since = {"walls": _SinceLog(3), "structure": _SinceLog(2)}
 
     def free(self, node: int, k: int, owner) -> bool:
         """Whether ``owner`` may hold ``node`` (on the grid) during step ``k``."""
@@ -400,13 +404,23 @@ class Reservations:
 
     def add_walls(self, edges, since: int):
         """From step ``since`` on nobody drives along ``edges`` (pairs u < v: a docked square is in reach)."""
+        log = self._since["walls"]
         for e in edges:
             if self.walls.get(e, math.inf) > since:
                 self.walls[e] = since
+                log.add((*e, since))
 
     def walls_at(self, k: int) -> set:
         """The edges walled off at step ``k``."""
         return {e for e, since in self.walls.items() if since <= k}
+
+    def walled_at(self, k: int) -> np.ndarray:
+        """:meth:`walls_at` as an int array of shape (n, 2), each row a pair u < v (a pair may repeat)."""
+        return self._since["walls"].at(k)
+
+    def structure_at(self, k: int) -> np.ndarray:
+        """The nodes held for ever from step ``k`` or before (int array; a node may repeat)."""
+        return self._since["structure"].at(k)[:, 0]
 
     def never_crossed(self, edge, k: int, owners=()) -> bool:
         """Nobody but ``owners`` drives along ``edge`` (holds both its nodes in one step) at step ``k`` or later."""
@@ -522,9 +536,29 @@ class Reservations:
         return node, since
 
     def add_structure(self, nodes, since: int):
+        log = self._since["structure"]
         for n in nodes:
             if self.structure.get(n, math.inf) > since:
                 self.structure[n] = since
+                log.add((n, since))
+
+
+class _SinceLog:
+    """Rows ``(*item, since)`` added in order, read back as an int array of the items with ``since <= k``
+    (:meth:`Reservations.walled_at`, :meth:`Reservations.structure_at`: the distance fields' inputs without
+    a pass over every wall and structure node in Python)."""
+
+    def __init__(self, width: int):
+        self.rows: list = []
+        self.array = np.zeros((0, width), dtype=np.int64)
+
+    def add(self, row: tuple):
+        self.rows.append(row)
+
+    def at(self, k: int) -> np.ndarray:
+        if len(self.rows) > len(self.array):  # the rows added since the last read
+            self.array = np.vstack([self.array, np.array(self.rows[len(self.array):], dtype=np.int64)])
+        return self.array[self.array[:, -1] <= k, :-1]
 
 
 def search(res: Reservations, grid: Grid, owner, node: int, axis: int, k0: int, goal: int, accept,
