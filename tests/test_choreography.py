@@ -222,7 +222,7 @@ def test_the_helpers_tried_when_a_helper_finds_no_way_are_the_nearest_round_the_
             tried = planner.helpers_to_try(first, lane.helper_node, k, lambda h: (0, id_key(h)))
             steps = {}
             for u, prev in breadth_first(grid, lane.helper_node, lambda v, k=k: res.structure.get(v, k + 1) > k,
-                                         walls=res.walls_at(k)):
+                                         walls={e for e, s in res.walls.items() if s <= k}):
                 steps[u] = 0 if prev[u] is None else steps[prev[u]] + 1
             want = sorted((h for h in planner.helpers if h != first and planner.ent[h].node in steps),
                           key=lambda h: (steps[planner.ent[h].node], id_key(h)))[:_OTHERS]

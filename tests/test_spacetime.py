@@ -141,7 +141,7 @@ def test_structure_and_walls_at_a_step_are_those_added_by_then(adds, k):
         else:
             res.add_structure([node], since)
     assert set(res.structure_at(k).tolist()) == {n for n, s in res.structure.items() if s <= k}
-    assert {tuple(e) for e in res.walled_at(k).tolist()} == res.walls_at(k)
+    assert {tuple(e) for e in res.walled_at(k).tolist()} == {e for e, s in res.walls.items() if s <= k}
 
 
 def _wall():

@@ -298,7 +298,7 @@ class Reservations:
         self.idle_at: dict = {}    # owner -> node
         self.structure: dict = {}  # node -> first step it is held for ever
         # every lowering of a wall's or a structure node's first step, in order: (u, v, since), (node, since)
-        self._since = {"walls": _SinceLog(3), "structure": _SinceLog(2)}
+        self._wall_log, self._structure_log = _SinceLog(3), _SinceLog(2)
 
     def free(self, node: int, k: int, owner) -> bool:
         """Whether ``owner`` may hold ``node`` (on the grid) during step ``k``."""
@@ -404,23 +404,20 @@ class Reservations:
 
     def add_walls(self, edges, since: int):
         """From step ``since`` on nobody drives along ``edges`` (pairs u < v: a docked square is in reach)."""
-        log = self._since["walls"]
+        log = self._wall_log
         for e in edges:
             if self.walls.get(e, math.inf) > since:
                 self.walls[e] = since
                 log.add((*e, since))
 
-    def walls_at(self, k: int) -> set:
-        """The edges walled off at step ``k``."""
-        return {e for e, since in self.walls.items() if since <= k}
-
     def walled_at(self, k: int) -> np.ndarray:
-        """:meth:`walls_at` as an int array of shape (n, 2), each row a pair u < v (a pair may repeat)."""
-        return self._since["walls"].at(k)
+        """The edges walled off at step ``k``: an int array of shape (n, 2), each row a pair u < v (a pair may
+        repeat)."""
+        return self._wall_log.at(k)
 
     def structure_at(self, k: int) -> np.ndarray:
         """The nodes held for ever from step ``k`` or before (int array; a node may repeat)."""
-        return self._since["structure"].at(k)[:, 0]
+        return self._structure_log.at(k)[:, 0]
 
     def never_crossed(self, edge, k: int, owners=()) -> bool:
         """Nobody but ``owners`` drives along ``edge`` (holds both its nodes in one step) at step ``k`` or later."""
@@ -536,7 +533,7 @@ class Reservations:
         return node, since
 
     def add_structure(self, nodes, since: int):
-        log = self._since["structure"]
+        log = self._structure_log
         for n in nodes:
             if self.structure.get(n, math.inf) > since:
                 self.structure[n] = since
