@@ -13,6 +13,11 @@ Run by ``make bench``.  Random valid instances come from
   a bound for pipelined schedules), and the median
   routing time (s, wall, :func:`smores_cli.planning.route_plan` incl. the
   safety check).
+* **Table 1b**: where Table 1's pipelined makespans go: along the critical
+  chain (:func:`chain_breakdown`: manoeuvres, waits for a module or a helper
+  that could not be there yet, and waits with both able to be in place) and
+  the helpers' time (:func:`helper_shares`), medians in %; ``--explain PLAN
+  ...`` prints the same columns for routed plan files instead of any table.
 * **Table 2** (``--scale``): the real CLI ``smores plan`` (routed, pipelined)
   on one instance per size as a child process: wall seconds (start-up, YAML,
   planning, routing, check, JSON), peak RSS from ``os.wait4``, the makespan
@@ -26,6 +31,7 @@ Run by ``make bench``.  Random valid instances come from
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -100,6 +106,128 @@ def chain_sum(p, kin: Kinematics) -> float:
     return max(done.values())
 
 
+def still_since(route: np.ndarray, t: float, tol: float = 1e-7) -> float:
+    """The time from which an entity's centre stands where it is at time ``t`` (it may turn meanwhile),
+    seconds; ``t`` itself if it is driving then.
+
+    ``route`` is a :class:`~smores_cli.core.model.Choreography` route: rows ``[t, x, y, theta]``, piecewise
+    linear, standing still before its first row.
+    """
+    times = route[:, 0]
+    i = int(np.searchsorted(times, t, side="right")) - 1
+    if i < 0:
+        return t
+    here = route[i, 1:3]
+    if i + 1 < len(route) and times[i] < t and np.abs(route[i + 1, 1:3] - here).max() > tol:
+        return t  # between two rows that differ in position: driving
+    while i > 0 and np.abs(route[i - 1, 1:3] - here).max() <= tol:
+        i -= 1
+    return float(times[i])
+
+
+def standing(route: np.ndarray, t0: float, t1: float, tol: float = 1e-9) -> float:
+    """Seconds in ``[t0, t1]`` during which an entity neither drives nor turns (rows as in
+    :func:`still_since`; before the first row it stands)."""
+    total = max(0.0, min(t1, route[0, 0]) - t0)
+    for a, b in itertools.pairwise(route):
+        lo, hi = max(a[0], t0), min(b[0], t1)
+        if hi > lo and np.abs(b[1:] - a[1:]).max() <= tol:
+            total += hi - lo
+    return total
+
+
+def chain_breakdown(p, kin: Kinematics) -> dict:
+    """Where a routed plan's makespan goes along its critical chain, seconds.
+
+    The chain runs from the last dock to the root through each action's
+    parent (``to``).  Each link, from the parent docked (``prev``; 0 at the
+    root) to the child docked, splits into four parts that add up to it, so
+    that over the chain they add up to the makespan:
+
+    * ``manoeuvre``: from the start of the child's approach (a helped
+      module's push) to its dock;
+    * ``module_late`` / ``helper_late``: the part of the wait from ``prev`` to
+      the approach that the child's module (helper) could not have spent
+      there: the earliest it could have stood at its staging point (helper:
+      at its own point; then the one-cell approach to the module and the
+      pickup, ``cell / approach_speed + dock_time``, follow) had it not stood
+      still on the way, counting from the plan's start (module) or from the
+      helper's previous release (helper); charged to whichever of the two is
+      later;
+    * ``waiting``: the rest of that wait: both could have been in place, and
+      the window opened later (lanes, other manoeuvres, just-in-time legs).
+
+    Also ``links`` (the chain's length) and ``helped`` (its helped links).
+    On the chain's first links ``module_late`` is mostly the drive from the
+    floor, which the tight bound counts too.
+    """
+    ch, root = p.choreography, p.assignment.root_module
+    by_module = {s.module: s for s in ch.schedule}
+    parts = dict.fromkeys(("manoeuvre", "module_late", "helper_late", "waiting"), 0.0)
+    parts["links"] = parts["helped"] = 0
+    if not by_module:
+        return parts
+    pick = kin.cell / kin.approach_speed + kin.dock_time  # the helper's approach to the module and the pickup
+    m = max(by_module, key=lambda k: by_module[k].docked)
+    while m in by_module and m != root:
+        s = by_module[m]
+        prev = by_module[s.to].docked if s.to in by_module else 0.0
+        parts["manoeuvre"] += s.docked - s.approach
+        wait = max(0.0, s.approach - prev)
+        route = ch.routes[m]
+        staged = still_since(route, s.approach)
+        arrive, who = staged - standing(route, route[0, 0], staged), "module_late"
+        if s.helper is not None:
+            hr = ch.routes[s.helper]
+            at_h = still_since(hr, s.pickup - pick)
+            free = max((o.release for o in ch.schedule if o.helper == s.helper and o.release <= s.pickup - pick),
+                       default=hr[0, 0])
+            helper_at = at_h - standing(hr, free, at_h)
+            if helper_at > arrive:
+                who = "helper_late"
+            arrive = max(arrive, helper_at) + pick
+            parts["helped"] += 1
+        late = min(wait, max(0.0, arrive - prev))
+        parts[who] += late
+        parts["waiting"] += wait - late
+        parts["links"] += 1
+        m = s.to
+    return parts
+
+
+def helper_shares(p, kin: Kinematics) -> dict:
+    """How the helpers spend the makespan: fractions of (helpers x makespan).
+
+    ``working``: in their docks, from the one-cell approach to the module to
+    the release; outside them ``driving`` (the centre moves), ``turning`` (in
+    place) and ``standing``.  Time after a helper's last row counts as standing.
+    """
+    ch = p.choreography
+    helpers = sorted(p.assignment.floor.helpers.ids, key=str)
+    end = ch.makespan
+    if not helpers or end <= 0:
+        return dict.fromkeys(("working", "driving", "turning", "standing"), 0.0)
+    pick = kin.cell / kin.approach_speed + kin.dock_time
+    totals = dict.fromkeys(("working", "driving", "turning"), 0.0)
+    for h in helpers:
+        work = sorted((s.pickup - pick, s.release) for s in ch.schedule if s.helper == h)
+        r = ch.routes[h]
+        for (t0, x0, y0, th0), (t1, x1, y1, th1) in itertools.pairwise(r):
+            t0, t1 = max(t0, 0.0), min(t1, end)
+            if t1 <= t0:
+                continue
+            inside = sum(max(0.0, min(t1, b) - max(t0, a)) for a, b in work)
+            if abs(x1 - x0) > 1e-9 or abs(y1 - y0) > 1e-9:
+                totals["driving"] += (t1 - t0) - inside
+            elif abs(th1 - th0) > 1e-9:
+                totals["turning"] += (t1 - t0) - inside
+        totals["working"] += sum(min(b, end) - a for a, b in work)
+    span = len(helpers) * end
+    shares = {k: v / span for k, v in totals.items()}
+    shares["standing"] = 1.0 - sum(shares.values())
+    return shares
+
+
 def helpers_for(n: int) -> int:
     return max(2, -(-n // 10))
 
@@ -109,10 +237,10 @@ def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
     print("| modules | routed pipelined | routed paper | median pipelined/paper | median makespan/tight LB "
           "| median makespan/chain sum | median plan s |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
-    pooled = []
+    pooled, explained = [], []
     for n in sizes:
         ok = {"pipelined": 0, "paper": 0}
-        ratios, bounds, chains, times = [], [], [], []
+        ratios, bounds, chains, times, where = [], [], [], [], []
         for seed in range(seeds):
             print(f"n={n} seed={seed}", file=sys.stderr, flush=True)
             sequenced = plan(random_topology(n, seed), random_floor(n, seed, helpers=helpers or helpers_for(n)))
@@ -128,14 +256,58 @@ def makespans(sizes, seeds: int, helpers, kin: Kinematics) -> None:
                     times.append(time.perf_counter() - t0)
                     bounds.append(routed.choreography.makespan / tight_bound(routed, kin))
                     chains.append(routed.choreography.makespan / chain_sum(routed, kin))
+                    where.append((routed.choreography.makespan, chain_breakdown(routed, kin),
+                                  helper_shares(routed, kin)))
                 ok[mode] += 1
                 spans[mode] = routed.choreography.makespan
             if len(spans) == 2:
                 ratios.append(spans["pipelined"] / spans["paper"])
         pooled += ratios
+        explained.append((n, where))
         print(f"| {n} | {ok['pipelined']}/{seeds} | {ok['paper']}/{seeds} | {_median(ratios)} | {_median(bounds)} "
               f"| {_median(chains)} | {_median(times)} |", flush=True)
     print(f"\nAll sizes: median pipelined/paper {_median(pooled)} over {len(pooled)} instances.")
+    print()
+    breakdowns(explained)
+
+
+def breakdowns(explained) -> None:
+    """Table 1b: where the pipelined makespans of Table 1 go (:func:`chain_breakdown`, :func:`helper_shares`),
+    medians over each size's instances, in % of the makespan (chain) and of helpers x makespan (helpers)."""
+    chain = ("manoeuvre", "module_late", "helper_late", "waiting")
+    print("| modules | chain links (helped) | in manoeuvres % | module not there % | helper not there % | waiting % "
+          "| helpers working % | driving % | turning % | standing % |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n, where in explained:
+        if not where:
+            print(f"| {n} |" + " - |" * 9, flush=True)
+            continue
+        links = statistics.median(b["links"] for _, b, _ in where)
+        helped = statistics.median(b["helped"] for _, b, _ in where)
+        cells = [_percent([b[k] / span for span, b, _ in where]) for k in chain]
+        cells += [_percent([h[k] for _, _, h in where]) for k in ("working", "driving", "turning", "standing")]
+        print(f"| {n} | {links:g} ({helped:g}) | " + " | ".join(cells) + " |", flush=True)
+
+
+def _percent(xs) -> str:
+    return f"{100 * statistics.median(xs):.0f}"
+
+
+def explain(paths, kin: Kinematics) -> None:
+    """Table 1b's columns for routed plan files (``smores plan`` output), one row each."""
+    from smores_cli.io import documents
+
+    print("| plan | makespan s | makespan/tight LB | chain links (helped) | in manoeuvres % | module not there % "
+          "| helper not there % | waiting % | helpers working % | driving % | turning % | standing % |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for path in paths:
+        p = documents.read_plan(json.loads(Path(path).read_text()))
+        span = p.choreography.makespan
+        b, h = chain_breakdown(p, kin), helper_shares(p, kin)
+        cells = [f"{100 * b[k] / span:.0f}" for k in ("manoeuvre", "module_late", "helper_late", "waiting")]
+        cells += [f"{100 * h[k]:.0f}" for k in ("working", "driving", "turning", "standing")]
+        print(f"| {Path(path).name} | {span:.0f} | {span / tight_bound(p, kin):.2f} | {b['links']} ({b['helped']}) | "
+              + " | ".join(cells) + " |", flush=True)
 
 
 def _routes_or_refusal(job) -> tuple:
@@ -223,7 +395,12 @@ def main(argv=None) -> int:
     parser.add_argument("--refusals", default="", help="table 3 sizes (default: none)")
     parser.add_argument("--refusal-seeds", type=int, default=30, help="table 3 instances per size")
     parser.add_argument("-j", "--jobs", type=int, default=1, help="table 3 processes")
+    parser.add_argument("--explain", nargs="+", metavar="PLAN", help="only Table 1b's columns for these routed "
+                        "plan files (smores plan output)")
     args = parser.parse_args(argv)
+    if args.explain:
+        explain(args.explain, Kinematics())
+        return 0
     makespans([int(s) for s in args.sizes.split(",") if s], args.seeds, args.helpers, Kinematics())
     if args.scale:
         print()
