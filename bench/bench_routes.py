@@ -293,21 +293,35 @@ def _percent(xs) -> str:
     return f"{100 * statistics.median(xs):.0f}"
 
 
-def explain(paths, kin: Kinematics) -> None:
-    """Table 1b's columns for routed plan files (``smores plan`` output), one row each."""
-    from smores_cli.io import documents
+def explain(paths, kin: Kinematics) -> int:
+    """Table 1b's columns for routed plan files (``smores plan`` output), one row each; 1 and a line on
+    stderr for a file that is not a routed plan."""
+    from smores_cli.core.errors import SmoresError
+    from smores_cli.io import documents, load_json
 
+    plans = []
+    for path in paths:
+        try:
+            doc, _ = load_json(path, "plan", formats=(documents.PLAN,))
+            p = documents.read_plan(doc)
+        except SmoresError as err:
+            print(f"bench_routes: {err}", file=sys.stderr)
+            return 1
+        if p.choreography is None:
+            print(f"bench_routes: {path}: not a routed plan (no routes: plan it with routes)", file=sys.stderr)
+            return 1
+        plans.append((path, p))
     print("| plan | makespan s | makespan/tight LB | chain links (helped) | in manoeuvres % | module not there % "
           "| helper not there % | waiting % | helpers working % | driving % | turning % | standing % |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for path in paths:
-        p = documents.read_plan(json.loads(Path(path).read_text()))
+    for path, p in plans:
         span = p.choreography.makespan
         b, h = chain_breakdown(p, kin), helper_shares(p, kin)
         cells = [f"{100 * b[k] / span:.0f}" for k in ("manoeuvre", "module_late", "helper_late", "waiting")]
         cells += [f"{100 * h[k]:.0f}" for k in ("working", "driving", "turning", "standing")]
         print(f"| {Path(path).name} | {span:.0f} | {span / tight_bound(p, kin):.2f} | {b['links']} ({b['helped']}) | "
               + " | ".join(cells) + " |", flush=True)
+    return 0
 
 
 def _routes_or_refusal(job) -> tuple:
@@ -399,8 +413,7 @@ def main(argv=None) -> int:
                         "plan files (smores plan output)")
     args = parser.parse_args(argv)
     if args.explain:
-        explain(args.explain, Kinematics())
-        return 0
+        return explain(args.explain, Kinematics())
     makespans([int(s) for s in args.sizes.split(",") if s], args.seeds, args.helpers, Kinematics())
     if args.scale:
         print()

@@ -170,3 +170,19 @@ def test_explain_prints_a_row_per_plan_file(bench, tmp_path, capsys):
     assert row[3].strip() == f"{parts['links']} ({parts['helped']})"
     assert sum(int(c) for c in row[4:8]) == pytest.approx(100, abs=2)  # the chain's parts, rounded
     assert sum(int(c) for c in row[8:12]) == pytest.approx(100, abs=2)  # the helpers' time, rounded
+
+
+def test_explain_refuses_a_plan_without_routes_in_one_line(bench, tmp_path, capsys):
+    _, bench_routes = bench
+    from smores_cli.io import documents
+    from smores_cli.io.output import dumps
+
+    unrouted = bench_routes.plan(bench_routes.random_topology(6, 0), bench_routes.random_floor(6, 0, helpers=2))
+    path = tmp_path / "unrouted.json"
+    path.write_text(dumps(documents.plan_document(unrouted)))
+    assert bench_routes.main(["--explain", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.strip() == f"bench_routes: {path}: not a routed plan (no routes: plan it with routes)"
+    assert bench_routes.main(["--explain", str(tmp_path / "missing.json")]) == 1
+    assert "missing.json" in capsys.readouterr().err
