@@ -293,9 +293,9 @@ def _percent(xs) -> str:
     return f"{100 * statistics.median(xs):.0f}"
 
 
-def explain(paths, kin: Kinematics) -> int:
-    """Table 1b's columns for routed plan files (``smores plan`` output), one row each; 1 and a line on
-    stderr for a file that is not a routed plan."""
+def explain(paths) -> int:
+    """Table 1b's columns for routed plan files (``smores plan`` output, read with the kinematics each was
+    planned for), one row each; 1 and a line on stderr for a file that is not a routed plan."""
     from smores_cli.core.errors import SmoresError
     from smores_cli.io import documents, load_json
 
@@ -315,11 +315,15 @@ def explain(paths, kin: Kinematics) -> int:
           "| helper not there % | waiting % | helpers working % | driving % | turning % | standing % |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for path, p in plans:
-        span = p.choreography.makespan
+        kin = p.choreography.kinematics  # the limits the plan was made for
+        span, bound = p.choreography.makespan, tight_bound(p, kin)
+        if not span > 0 or not bound > 0:
+            print(f"| {Path(path).name} | {span:.0f} |" + " - |" * 10, flush=True)  # nothing to dock
+            continue
         b, h = chain_breakdown(p, kin), helper_shares(p, kin)
         cells = [f"{100 * b[k] / span:.0f}" for k in ("manoeuvre", "module_late", "helper_late", "waiting")]
         cells += [f"{100 * h[k]:.0f}" for k in ("working", "driving", "turning", "standing")]
-        print(f"| {Path(path).name} | {span:.0f} | {span / tight_bound(p, kin):.2f} | {b['links']} ({b['helped']}) | "
+        print(f"| {Path(path).name} | {span:.0f} | {span / bound:.2f} | {b['links']} ({b['helped']}) | "
               + " | ".join(cells) + " |", flush=True)
     return 0
 
@@ -413,7 +417,7 @@ def main(argv=None) -> int:
                         "plan files (smores plan output)")
     args = parser.parse_args(argv)
     if args.explain:
-        return explain(args.explain, Kinematics())
+        return explain(args.explain)
     makespans([int(s) for s in args.sizes.split(",") if s], args.seeds, args.helpers, Kinematics())
     if args.scale:
         print()
