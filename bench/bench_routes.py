@@ -31,7 +31,6 @@ Run by ``make bench``.  Random valid instances come from
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import statistics
 import sys
@@ -46,6 +45,7 @@ from smores_cli.core.model import Kinematics
 from smores_cli.experiments.floors import random_floor
 from smores_cli.experiments.generation import random_topology
 from smores_cli.planning import plan, route_plan
+from smores_cli.verify import standing_since
 
 
 def lower_bound(p, kin: Kinematics) -> float:
@@ -106,34 +106,30 @@ def chain_sum(p, kin: Kinematics) -> float:
     return max(done.values())
 
 
-def still_since(route: np.ndarray, t: float, tol: float = 1e-7) -> float:
-    """The time from which an entity's centre stands where it is at time ``t`` (it may turn meanwhile),
-    seconds; ``t`` itself if it is driving then.
-
-    ``route`` is a :class:`~smores_cli.core.model.Choreography` route: rows ``[t, x, y, theta]``, piecewise
-    linear, standing still before its first row.
-    """
-    times = route[:, 0]
-    i = int(np.searchsorted(times, t, side="right")) - 1
-    if i < 0:
-        return t
-    here = route[i, 1:3]
-    if i + 1 < len(route) and times[i] < t and np.abs(route[i + 1, 1:3] - here).max() > tol:
-        return t  # between two rows that differ in position: driving
-    while i > 0 and np.abs(route[i - 1, 1:3] - here).max() <= tol:
-        i -= 1
-    return float(times[i])
+def _pickup_lead(kin: Kinematics) -> float:
+    """Seconds from a helper setting out on its one-cell approach to a module until it holds it: the approach
+    at ``approach_speed`` and the pickup's ``dock_time`` (as the checker counts it)."""
+    return kin.cell / kin.approach_speed + kin.dock_time
 
 
-def standing(route: np.ndarray, t0: float, t1: float, tol: float = 1e-9) -> float:
-    """Seconds in ``[t0, t1]`` during which an entity neither drives nor turns (rows as in
-    :func:`still_since`; before the first row it stands)."""
-    total = max(0.0, min(t1, route[0, 0]) - t0)
-    for a, b in itertools.pairwise(route):
-        lo, hi = max(a[0], t0), min(b[0], t1)
-        if hi > lo and np.abs(b[1:] - a[1:]).max() <= tol:
-            total += hi - lo
-    return total
+def _pieces(route: np.ndarray, tol: float = 1e-9) -> tuple:
+    """Row-to-row pieces of a route (rows ``[t, x, y, theta]``): ``(t0, t1, drives, turns)``, where the
+    centre moves, and where only the heading does."""
+    change = np.abs(np.diff(route[:, 1:], axis=0))
+    drives = (change[:, :2] > tol).any(axis=1)
+    return route[:-1, 0], route[1:, 0], drives, ~drives & (change[:, 2] > tol)
+
+
+def _overlap(t0, t1, lo: float, hi: float) -> np.ndarray:
+    """Seconds of each piece ``[t0, t1]`` inside ``[lo, hi]``."""
+    return np.clip(np.minimum(t1, hi) - np.maximum(t0, lo), 0.0, None)
+
+
+def standing(route: np.ndarray, lo: float, hi: float) -> float:
+    """Seconds in ``[lo, hi]`` during which an entity neither drives nor turns (before its first row it
+    stands)."""
+    t0, t1, drives, turns = _pieces(route)
+    return max(0.0, min(hi, route[0, 0]) - lo) + float(_overlap(t0, t1, lo, hi)[~drives & ~turns].sum())
 
 
 def chain_breakdown(p, kin: Kinematics) -> dict:
@@ -167,7 +163,7 @@ def chain_breakdown(p, kin: Kinematics) -> dict:
     parts["links"] = parts["helped"] = 0
     if not by_module:
         return parts
-    pick = kin.cell / kin.approach_speed + kin.dock_time  # the helper's approach to the module and the pickup
+    pick = _pickup_lead(kin)
     m = max(by_module, key=lambda k: by_module[k].docked)
     while m in by_module and m != root:
         s = by_module[m]
@@ -175,11 +171,11 @@ def chain_breakdown(p, kin: Kinematics) -> dict:
         parts["manoeuvre"] += s.docked - s.approach
         wait = max(0.0, s.approach - prev)
         route = ch.routes[m]
-        staged = still_since(route, s.approach)
+        staged = standing_since(route, s.approach)
         arrive, who = staged - standing(route, route[0, 0], staged), "module_late"
         if s.helper is not None:
             hr = ch.routes[s.helper]
-            at_h = still_since(hr, s.pickup - pick)
+            at_h = standing_since(hr, s.pickup - pick)
             free = max((o.release for o in ch.schedule if o.helper == s.helper and o.release <= s.pickup - pick),
                        default=hr[0, 0])
             helper_at = at_h - standing(hr, free, at_h)
@@ -207,20 +203,15 @@ def helper_shares(p, kin: Kinematics) -> dict:
     end = ch.makespan
     if not helpers or end <= 0:
         return dict.fromkeys(("working", "driving", "turning", "standing"), 0.0)
-    pick = kin.cell / kin.approach_speed + kin.dock_time
+    pick = _pickup_lead(kin)
     totals = dict.fromkeys(("working", "driving", "turning"), 0.0)
     for h in helpers:
-        work = sorted((s.pickup - pick, s.release) for s in ch.schedule if s.helper == h)
-        r = ch.routes[h]
-        for (t0, x0, y0, th0), (t1, x1, y1, th1) in itertools.pairwise(r):
-            t0, t1 = max(t0, 0.0), min(t1, end)
-            if t1 <= t0:
-                continue
-            inside = sum(max(0.0, min(t1, b) - max(t0, a)) for a, b in work)
-            if abs(x1 - x0) > 1e-9 or abs(y1 - y0) > 1e-9:
-                totals["driving"] += (t1 - t0) - inside
-            elif abs(th1 - th0) > 1e-9:
-                totals["turning"] += (t1 - t0) - inside
+        work = [(s.pickup - pick, s.release) for s in ch.schedule if s.helper == h]
+        t0, t1, drives, turns = _pieces(ch.routes[h])
+        outside = _overlap(t0, t1, 0.0, end) - sum((_overlap(t0, t1, max(a, 0.0), min(b, end)) for a, b in work),
+                                                       np.zeros(len(t0)))
+        totals["driving"] += float(outside[drives].sum())
+        totals["turning"] += float(outside[turns].sum())
         totals["working"] += sum(min(b, end) - a for a, b in work)
     span = len(helpers) * end
     shares = {k: v / span for k, v in totals.items()}

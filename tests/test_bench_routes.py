@@ -141,6 +141,7 @@ def test_the_parts_of_a_routed_plan_add_up_to_its_makespan(bench, n, seed):
     parts = bench_routes.chain_breakdown(routed, kin)
     times = [parts[k] for k in ("manoeuvre", "module_late", "helper_late", "waiting")]
     assert min(times) >= 0.0
+    # the links telescope to the makespan only if no child starts its approach before its parent docked
     assert sum(times) == pytest.approx(routed.choreography.makespan, abs=1e-6)
     # one link per action from the last dock down to the root
     by_module = {s.module: s for s in routed.choreography.schedule}
@@ -164,10 +165,13 @@ def test_explain_prints_a_row_per_plan_file(bench, tmp_path, capsys):
     path.write_text(dumps(documents.plan_document(routed)))
     assert bench_routes.main(["--explain", str(path)]) == 0
     row = capsys.readouterr().out.splitlines()[-1].split("|")[1:-1]
-    parts = bench_routes.chain_breakdown(routed, kin)
+    by_module = {s.module: s for s in routed.choreography.schedule}  # the chain walked here, not by the bench
+    m, links, helped = max(by_module, key=lambda k: by_module[k].docked), 0, 0
+    while m in by_module:
+        links, helped, m = links + 1, helped + (by_module[m].helper is not None), by_module[m].to
     assert row[0].strip() == "plan.json"
     assert row[1].strip() == f"{routed.choreography.makespan:.0f}"
-    assert row[3].strip() == f"{parts['links']} ({parts['helped']})"
+    assert row[3].strip() == f"{links} ({helped})"
     assert sum(int(c) for c in row[4:8]) == pytest.approx(100, abs=2)  # the chain's parts, rounded
     assert sum(int(c) for c in row[8:12]) == pytest.approx(100, abs=2)  # the helpers' time, rounded
 

@@ -546,15 +546,16 @@ class _SinceLog:
     a pass over every wall and structure node in Python)."""
 
     def __init__(self, width: int):
-        self.rows: list = []
+        self.pending: list = []  # rows added since the last read
         self.array = np.zeros((0, width), dtype=np.int64)
 
     def add(self, row: tuple):
-        self.rows.append(row)
+        self.pending.append(row)
 
     def at(self, k: int) -> np.ndarray:
-        if len(self.rows) > len(self.array):  # the rows added since the last read
-            self.array = np.vstack([self.array, np.array(self.rows[len(self.array):], dtype=np.int64)])
+        if self.pending:
+            self.array = np.vstack([self.array, np.array(self.pending, dtype=np.int64)])
+            self.pending = []
         return self.array[self.array[:, -1] <= k, :-1]
 
 

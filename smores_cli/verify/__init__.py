@@ -11,7 +11,7 @@ from smores_cli._exports import lazy_exports
 _NAMES = {**dict.fromkeys(["CLEARANCE", "KINDS", "Limits", "PENETRATION", "Violation", "check_plan",
                            "first_violation"],
                           "checking"),
-          **dict.fromkeys(["closest_approach", "near_segments"], "collisions"),
+          **dict.fromkeys(["closest_approach", "near_segments", "standing_since"], "collisions"),
           **dict.fromkeys(["CHECK_STEP", "DEPLOY_KINDS", "DeployCheck", "DeployViolation", "check_deployment"],
                           "deploy_check")}
 __all__ = sorted(_NAMES)

@@ -98,7 +98,7 @@ from smores_cli.core import (
     wrap_angle,
 )
 
-from .collisions import closest_approach, near_segments, usable_route
+from .collisions import closest_approach, near_segments, standing_since, usable_route
 
 __all__ = [
     "CLEARANCE",
@@ -839,25 +839,13 @@ def _spans(ctx: _Context) -> tuple:
             continue
         docked[s.module] = min(docked.get(s.module, math.inf), float(s.docked))
         if s.module in ctx.usable:
-            busy.setdefault(s.module, []).append((_arrived(ctx.shaped[s.module], float(s.approach)), math.inf))
+            busy.setdefault(s.module, []).append((standing_since(ctx.shaped[s.module], float(s.approach)), math.inf))
         if s.helper in helpers and s.pickup is not None and s.helper in ctx.usable:
             end = float(s.release) if s.release is not None else float(s.docked)
             ready = float(s.pickup) - float(kin.dock_time) - float(kin.cell) / float(kin.approach_speed)
-            ready = max(_arrived(ctx.shaped[s.helper], ready), float(s.start))
+            ready = max(standing_since(ctx.shaped[s.helper], ready), float(s.start))
             busy.setdefault(s.helper, []).append((ready, end))
     return docked, busy
-
-
-def _arrived(route: np.ndarray, t: float) -> float:
-    """When the entity came to stand where it is at time t (s): the start of its turn in place there (the
-    pose adjustment of Sec. 5.3.2 at a staging point), or t if it is moving then."""
-    at = np.array([np.interp(t, route[:, 0], route[:, c]) for c in (1, 2)])
-    k = int(np.searchsorted(route[:, 0], t, side="right")) - 1
-    since = t
-    while k >= 0 and math.hypot(route[k, 1] - at[0], route[k, 2] - at[1]) <= 1e-6:
-        since = float(route[k, 0])
-        k -= 1
-    return min(since, t)
 
 
 def _separation_at_row(ctx: _Context, ids: list, seg, rows, a_moves) -> np.ndarray:

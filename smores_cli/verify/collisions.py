@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from smores_cli.core import Segments
 
-__all__ = ["closest_approach", "near_segments", "usable_route"]
+__all__ = ["closest_approach", "near_segments", "standing_since", "usable_route"]
 
 _MAX_WINDOWS = 512  # most time windows of the collision broad phase
 
@@ -58,6 +58,21 @@ def closest_approach(route_a, route_b) -> tuple:
     ra, rb = table.rank_of(np.array([lo])), table.rank_of(np.array([hi]))
     dist, when, _ = _closest(table, np.array([0]), np.array([1]), ra, rb, 0.0)
     return float(dist[0]), float(when[0])
+
+
+def standing_since(route: np.ndarray, t: float) -> float:
+    """When an entity came to stand where it is at time ``t`` (s): the start of its turn in place there (the
+    pose adjustment of Sec. 5.3.2 at a staging point), or ``t`` if it is moving then.
+
+    ``route``: rows ``[t, x, y, theta]`` (s, m, m, rad), piecewise linear, standing still outside its rows.
+    """
+    at = np.array([np.interp(t, route[:, 0], route[:, c]) for c in (1, 2)])
+    k = int(np.searchsorted(route[:, 0], t, side="right")) - 1
+    since = t
+    while k >= 0 and math.hypot(route[k, 1] - at[0], route[k, 2] - at[1]) <= 1e-6:
+        since = float(route[k, 0])
+        k -= 1
+    return min(since, t)
 
 
 def usable_route(arr: np.ndarray) -> bool:
