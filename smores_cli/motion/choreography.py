@@ -71,6 +71,7 @@ from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
     Reservations,
+    Unreachable,
     breadth_first,
     distance_field,
     flood_states,
@@ -82,6 +83,7 @@ __all__ = ["can_order", "choreograph"]
 
 _MARGIN = 8  # grid cells beyond every start and target
 _WEIGHT = 2.0  # weighted A* for the long way round (Pohl 1970)
+_REACH_BUDGET = 64  # nodes a flood explores to prove a parking node walled in (the pockets seen hold 1 or 2)
 _EFFORT = 8  # at most this many times the expansions for a module that keeps finding no route
 _STAND = 400  # steps a leg may stand at its goal for its partner's (:meth:`_Planner.in_turn`)
 _OTHERS = 4  # other helpers :meth:`_Planner.in_turn` tries when the action's helper finds no way
@@ -218,7 +220,11 @@ class _Planner:
         around the structure already in place, and failing that a weighted one
         (Pohl 1970) with four times the expansions: from deep inside a large
         build zone the way out is long, and every wait for somebody passing
-        widens what an optimal search must expand.
+        widens what an optimal search must expand.  A parking node that a
+        flood from it shows walled in (structure and modules idle for good) is
+        not searched for: such a search fails, but only after all its
+        expansions (half the failed ones at 5000 modules), so the plan is the
+        same.
         """
         res, grid = self.res, self.grid
         ent = self.ent[e]
@@ -231,11 +237,16 @@ class _Planner:
                 cands.append(v)
                 if len(cands) == 64:
                     break
+        # a search for a node walled in by structure or idle modules fails, after all its expansions: a
+        # flood from the node (out of a small pocket, cheaper than the search) proves it
+        def walled_in(p):
+            return Unreachable(res.reach(grid, p, ent.since, e), _REACH_BUDGET).excludes(ent.node)
+
         paths = (search(res, grid, e, ent.node, ent.axis, ent.since, p,
                         lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
-                 for p in cands[:6])
+                 for p in cands[:6] if not walled_in(p))
         path = next((p for p in paths if p is not None), None)
-        if path is None and cands:
+        if path is None and cands and not all(map(walled_in, cands)):
             since = ent.since
             field = self.field_at(cands, since)
             if field[ent.node] >= 0:

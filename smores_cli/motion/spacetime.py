@@ -56,7 +56,7 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from smores_cli.core import point_path_distance
 
-__all__ = ["Grid", "Reservations", "breadth_first", "clearance_radius", "distance_field", "flood_states", "search"]
+__all__ = ["Grid", "Reservations", "Unreachable", "breadth_first", "clearance_radius", "distance_field", "flood_states", "search"]
 
 
 def clearance_radius(width: float, cell: float) -> float:
@@ -532,12 +532,70 @@ class Reservations:
         self.hold(node, since, until, (owner,))
         return node, since
 
+    def reach(self, grid: Grid, start: int, k: int, owner):
+        """Nodes a module ``owner`` at ``start`` may ever drive to from step ``k`` on, nearest first.
+
+        Only what blocks it for good is kept out: structure in place at ``k``,
+        others standing idle since ``k`` or before, walls up at ``k`` (all stay
+        so).  Held steps, turns and headings are ignored, so this is a superset
+        of the nodes :func:`search` from step ``k`` can enter: a goal it never
+        yields is one that search cannot reach.
+        """
+        structure, idle, walls = self.structure.get, self.idle.get, self.walls.get
+        inf = math.inf
+
+        def passable(v):
+            if structure(v, inf) <= k:
+                return False
+            d = idle(v)
+            return d is None or d[0] == owner or d[1] > k
+
+        along_x, along_y = grid.along
+        seen, queue = {start}, deque([start])
+        while queue:
+            u = queue.popleft()
+            yield u
+            for v in (*along_x[u], *along_y[u]):
+                if v is not None and v not in seen and passable(v) \
+                        and walls((u, v) if u < v else (v, u), inf) > k:
+                    seen.add(v)
+                    queue.append(v)
+
     def add_structure(self, nodes, since: int):
         log = self._structure_log
         for n in nodes:
             if self.structure.get(n, math.inf) > since:
                 self.structure[n] = since
                 log.add((n, since))
+
+
+class Unreachable:
+    """Which goals a module provably cannot reach: :meth:`Reservations.reach`, explored lazily.
+
+    ``excludes(goal)`` is True only once the whole reachable set has been seen
+    without ``goal`` in it; the exploration stops after ``budget`` nodes (then
+    nothing more is excluded), so the test costs at most that many steps of a
+    breadth-first search, less than the A* search it may save.
+    """
+
+    def __init__(self, nodes, budget: int):
+        self._nodes, self._budget = nodes, budget
+        self.seen: set = set()
+        self.complete = False  # every reachable node seen
+
+    def excludes(self, goal: int) -> bool:
+        seen = self.seen
+        if goal in seen:
+            return False
+        while not self.complete and len(seen) < self._budget:
+            v = next(self._nodes, None)
+            if v is None:
+                self.complete = True
+                break
+            seen.add(v)
+            if v == goal:
+                return False
+        return self.complete
 
 
 class _SinceLog:
