@@ -4,7 +4,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from smores_cli.core.geometry import point_path_distance
@@ -79,6 +79,36 @@ def test_idle_module_blocks_until_pushed():
     assert (node, since) == (grid.node(2, 0), 0)
     assert not res.free(node, 3, "me") and res.free(node, 4, "me")
     assert res.forever_free(node, 4) and not res.forever_free(node, 3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.booleans(), st.integers(0, 2), st.integers(0, 3), st.integers(0, 40),
+                          st.integers(0, 12), st.sampled_from(["a", "b", "c"])), max_size=30),
+       st.integers(0, 50), st.sampled_from([(), ("a",), ("a", "b")]))
+@example([(False, False, 0, 0, 0, 10, "a"), (False, False, 0, 0, 2, 2, "a")], 5, ())  # a hold within a hold
+@example([(False, False, 0, 0, 0, 4, "a"), (False, False, 0, 0, 4, 4, "b"), (True, False, 0, 0, 0, 0, "a")], 1,
+         ("b",))  # holds that follow on, one released
+def test_forever_free_is_no_other_holder_at_any_later_step(ops, k, owners):
+    """Holds (busy or off-grid, in any order, overlapping) and releases of them, against the definition:
+    no step from ``k`` to past every hold at which the node is held and none of ``owners`` among its holders."""
+    res = Reservations(4, 1)
+    held = []
+    for release, offgrid, which, node, k0, length, owner in ops:
+        if release and held and not held[which % len(held)][1]:
+            n, _, a, b, o = held.pop(which % len(held))
+            res.release(n, a, b, o[0])
+        else:
+            res.hold(node, k0, k0 + length, (owner,), offgrid=offgrid)
+            held.append((node, offgrid, k0, k0 + length, (owner,)))
+    size = res.size
+    def taken(table, node):
+        return any(table.get(kk * size + node) is not None
+                   and not any(o in table[kk * size + node] for o in owners) for kk in range(k, 60))
+
+    for node in range(4):
+        assert res.forever_free(node, k, owners) == (not taken(res.busy, node))
+        assert res.forever_free(node, k, owners, offgrid=True) == (not taken(res.busy, node)
+                                                                   and not taken(res.offgrid, node))
 
 
 def test_a_node_walled_in_by_idle_modules_is_out_of_reach_until_one_leaves():

@@ -294,6 +294,10 @@ class Reservations:
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
         self.last_off: dict = {}   # node -> last off-grid step
+        # node -> [k0, k1) step spans ever held busy (off-grid), merged where they follow on; a span stays
+        # after a release: every step a holder may have is in one (what :meth:`forever_free` scans)
+        self.spans: dict = {}
+        self.spans_off: dict = {}
         self.idle: dict = {}       # node -> (owner, since)
         self.idle_at: dict = {}    # owner -> node
         self.structure: dict = {}  # node -> first step it is held for ever
@@ -448,6 +452,15 @@ class Reservations:
                     return (key - node) // size
         return None
 
+    def _held_after(self, table: dict, spans: dict, node: int, k: int, owners) -> bool:
+        """Whether somebody but ``owners`` holds ``node`` in ``table`` at step ``k`` or later (:meth:`_taken`
+        over the steps of the node's spans only, not every step up to its last)."""
+        taken = self._taken
+        for k0, k1 in spans.get(node, ()):
+            if k1 > k and taken(table, node, max(k0, k), k1, owners) is not None:
+                return True
+        return False
+
     def first_clash(self, nodes, k0: int, k1: int, owners, turns: bool = False) -> int | None:
         """:meth:`clash` (with ``turns``, :meth:`turn_clash`) of each of ``nodes`` in turn: the step of the
         first that clashes, else ``None``."""
@@ -494,8 +507,15 @@ class Reservations:
             v = get(key)
             table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
         last = self.last_off if offgrid else self.last
-        if k1 > k0 and last.get(node, -1) < k1 - 1:
-            last[node] = k1 - 1
+        if k1 > k0:
+            if last.get(node, -1) < k1 - 1:
+                last[node] = k1 - 1
+            spans = (self.spans_off if offgrid else self.spans).setdefault(node, [])
+            if spans and spans[-1][0] <= k0 <= spans[-1][1]:
+                if k1 > spans[-1][1]:
+                    spans[-1] = (spans[-1][0], k1)
+            else:
+                spans.append((k0, k1))
 
     def release(self, node: int, k0: int, k1: int, owner):
         """Undo ``owner``'s grid hold of ``node`` in steps ``[k0, k1)``."""
@@ -512,9 +532,8 @@ class Reservations:
     def forever_free(self, node: int, k: int, owners=(), offgrid: bool = False) -> bool:
         """Nobody but ``owners`` holds ``node`` on the grid at step ``k`` or later (busy or idle; with
         ``offgrid``, no manoeuvre of others either)."""
-        if self._taken(self.busy, node, k, self.last.get(node, -1) + 1, owners) is not None:
-            return False
-        if offgrid and self._taken(self.offgrid, node, k, self.last_off.get(node, -1) + 1, owners) is not None:
+        if self._held_after(self.busy, self.spans, node, k, owners) \
+                or offgrid and self._held_after(self.offgrid, self.spans_off, node, k, owners):
             return False
         d = self.idle.get(node)
         return d is None or d[0] in owners
