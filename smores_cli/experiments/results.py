@@ -138,13 +138,17 @@ def _typed(column: str, value: str, file: str, line: int):
     return value
 
 
+_NEVER_EMPTY = frozenset({"instance", "mode", "success"})
+"""Columns every row of smores batch has a value in (``n`` is empty for a file instance that failed to load)."""
+
+
 def parse_results_csv(text: str, file: str, required=("instance", "n", "mode", "success")) -> list:
     """Rows of a ``results.csv`` text, typed (int, float, bool, ``None`` for empty).
 
     Raises
     ------
     InputError
-        When a ``required`` column is missing or a value is not of its column's type.
+        When a ``required`` column is missing (or empty in a row, but ``n``), or a value is not of its column's type.
     """
     reader = csv.DictReader(io.StringIO(text))
     header = reader.fieldnames or []
@@ -154,7 +158,12 @@ def parse_results_csv(text: str, file: str, required=("instance", "n", "mode", "
                              expected="results.csv written by smores batch")
     rows = []
     for row in reader:
-        rows.append({k: _typed(k, v or "", file, reader.line_num) for k, v in row.items() if k is not None})
+        typed = {k: _typed(k, v or "", file, reader.line_num) for k, v in row.items() if k is not None}
+        for column in _NEVER_EMPTY & set(required):
+            if typed.get(column) is None:
+                raise InputError("the value is empty", file=file, line=reader.line_num, field=column,
+                                 expected="results.csv written by smores batch (a value in every row)")
+        rows.append(typed)
     return rows
 
 
