@@ -368,3 +368,93 @@ def test_an_output_that_is_a_pipe_or_device_is_written_not_replaced(tmp_path, co
     assert fifo.is_fifo(), "the pipe was replaced by a file"
     assert got["data"].startswith(b"{" if command == "validate" else b"\x89PNG")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out-pipe", "sub", "t.yaml"], "no temporary file left"
+
+
+# --------------------------------------------------------------------------- plans edited by hand (fuzz audit)
+
+
+def _edited(plan_text: str, edit) -> str:
+    doc = json.loads(plan_text)
+    edit(doc)
+    return json.dumps(doc)
+
+
+def _set(doc, path, value):
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+
+
+OFF_THE_FLOOR = {  # id: (edit of the routed mobile-manipulator plan, field, what the line says)
+    "route-missing": (lambda d: d["routes"].pop("3"), "routes", ("module 3 has no route",)),
+    "no-schedule": (lambda d: d.pop("schedule"), "schedule", ("is not scheduled",)),
+    "action-of-no-module": (lambda d: _set(d, ["groups", 0, "actions", 0, "module"], 99),
+                            "groups[0].actions[0].module", ("99 is not a module of the floor",)),
+    "action-id-of-another-type": (lambda d: _set(d, ["groups", 0, "actions", 0, "module"], "0"),
+                                  "groups[0].actions[0].module", ("'0' is not a module", "1 and '1' differ")),
+    "root-docks": (lambda d: d["groups"][0]["actions"][0].update(module=1, to=0), "groups[0].actions[0].module",
+                   ("other than the root module",)),
+    "scheduled-helper-off-the-floor": (lambda d: d["schedule"][0].update(helper="ZZ", pickup=1, release=2),
+                                       "schedule[0]", ("with helper 'ZZ'",)),
+    "helper-without-pickup": (lambda d: [d["groups"][0]["actions"][0].update(helper="H"),
+                                         d["schedule"][0].update(helper="H"),
+                                         d["initial"]["helpers"].append({"id": "H", "x": 1, "y": 1, "theta": 0}),
+                                         d["routes"].__setitem__("H", [[0, 1, 1, 0]])],
+                              "schedule[0]", ("no pickup and release",)),
+    "far-start": (lambda d: _set(d, ["initial", "modules", 0, "x"], 1.0e6), "modules.0", ("the floor spans",)),
+    "start-1e308": (lambda d: _set(d, ["initial", "modules", 0, "x"], 1.0e308), "modules.0", ("the floor spans",)),
+    "helper-id-clash": (lambda d: d["initial"]["helpers"].append({"id": "1", "x": 1, "y": 1, "theta": 0}),
+                        "helpers.1", ("helper id '1' clashes with module id 1",)),
+}
+
+
+@pytest.mark.parametrize("case", OFF_THE_FLOOR, ids=list(OFF_THE_FLOOR))
+def test_simulating_a_plan_that_names_ids_off_its_floor_is_one_line(jobs, tmp_path, case):
+    edit, field, says = OFF_THE_FLOOR[case]
+    _write(tmp_path, {"plan.json": _edited(_plan_text(jobs["plan"]), edit)})
+    r = run(["simulate", "plan.json", "--engine", "ideal", "--log", "run.mcap", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", field, *says)
+    assert_no_output_file(tmp_path)
+    assert not (tmp_path / "run.mcap").exists(), "refused before the log is opened"
+
+
+@pytest.mark.parametrize("case", ["action-of-no-module", "far-start"])
+def test_routing_a_plan_that_names_ids_off_its_floor_is_one_line(jobs, tmp_path, case):
+    edit, field, says = OFF_THE_FLOOR[case]
+    _write(tmp_path, {"plan.json": _edited(_plan_text(jobs["plan"]), edit)})
+    r = run(["route", "plan.json", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", field, *says)
+    assert_no_output_file(tmp_path)
+
+
+def test_a_reconfiguration_with_an_unknown_face_is_one_line(tmp_path):
+    walker = EXAMPLES / "reconfigure-walker-to-arm"
+    _write(tmp_path, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\n"})
+    made = run(["reconfigure", walker / "initial.yaml", walker / "goal.yaml", "--poses", "p.yaml"], tmp_path)
+    assert made.rc == 0, made.err
+    _write(tmp_path, {"plan.json": _edited(made.out, lambda d: _set(d, ["undock", 0, "face"], "X"))})
+    r = run(["simulate", "plan.json", "--engine", "ideal", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", "undock[0].face", "'X' is not a face", "TOP, BOTTOM, LEFT or RIGHT")
+    assert_no_output_file(tmp_path)
+
+
+def test_a_deploy_phase_of_a_module_off_the_topology_is_one_line(tmp_path):
+    walker = EXAMPLES / "walker-standing"
+    made = run(["plan", walker / "topology.yaml", walker / "poses.yaml", "--deploy"], tmp_path)
+    assert made.rc == 0, made.err
+    _write(tmp_path, {"plan.json": _edited(made.out, lambda d: _set(d, ["deploy", "trajectories", 0, "module"], 99))})
+    r = run(["simulate", "plan.json", "--engine", "ideal", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", "deploy.trajectories[0].module", "99 is not a module of the topology")
+    assert_no_output_file(tmp_path)
+
+
+@pytest.mark.parametrize("column", ["instance", "mode", "success"])
+def test_a_results_row_without_its_instance_mode_or_success_is_one_line(tmp_path, column):
+    cells = next(csv.reader(["a/s0-paper,a,2,0,file,0,paper,plan,0.0,0.0,true,1,1,12.5,12.5,,,0.01,0.02,,,"]))
+    row = dict(zip(next(csv.reader([CSV_HEADER])), cells))
+    row[column] = ""
+    _write(tmp_path, {"r.csv": CSV_HEADER + ",".join(row.values()) + "\n"})
+    r = run(["plot", "r.csv", "--kind", "makespan", "-o", "out.png"], tmp_path)
+    assert_error(r, "r.csv:2", column, "the value is empty")
+    assert not (tmp_path / "out.png").exists()
