@@ -12,7 +12,15 @@ import sys
 
 import click
 
-from smores_cli.core import JOINT_SPEED, SMORES_EP, InputError, Kinematics, check_poses, overload_text
+from smores_cli.core import (
+    JOINT_SPEED,
+    SMORES_EP,
+    InputError,
+    Kinematics,
+    check_plan_references,
+    check_poses,
+    overload_text,
+)
 from smores_cli.core import validate as validate_core
 from smores_cli.io import documents as docs
 from smores_cli.io import load_json, load_poses, load_topology, summary_text
@@ -156,7 +164,7 @@ def route(document, routing, output):
     doc, src = load_json(document, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
     if doc["format"] == docs.PLAN:
         sequenced = call_core(docs.read_plan, doc, sources={"topology": src})
-        call_core(docs.check_plan_references, sequenced, routed=False, sources={"topology": src})
+        call_core(check_plan_references, sequenced, routed=False, sources={"topology": src})
     else:
         sequenced = call_core(sequence_plan, call_core(docs.read_assignment, doc, sources={"topology": src}),
                               sources={"topology": src, "poses": src})

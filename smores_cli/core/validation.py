@@ -30,11 +30,11 @@ from scipy.spatial import cKDTree
 from .dofs import TILT_LIMIT, TILT_SLACK, Dof
 from .errors import InputError
 from .geometry import Face
-from .model import Floor, Kinematics, Topology, Unfolding
+from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
 __all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
-           "check_joints", "check_kinematics", "check_poses", "check_structure", "overlapping", "validate"]
+           "check_joints", "check_kinematics", "check_plan_references", "check_poses", "check_structure", "overlapping", "validate"]
 
 MAX_ID_BYTES = 64
 """Longest module id, bytes of UTF-8 of its text (``str(id)``): the hardware protocol's limit (docs/protocol.md)."""
@@ -350,3 +350,72 @@ def overlapping(floor: Floor, width: float, tolerance: float = OVERLAP_TOLERANCE
         if depth > tolerance:
             out.append((ids[i], ids[j], float(depth)))
     return out
+
+
+def check_plan_references(plan: Plan, *, routed: bool = True) -> None:
+    """Refuse a plan whose groups (and, with ``routed``, schedule and routes) name ids that are not on its floor.
+
+    ``smores check`` reports such a plan's faults as violations; a command that acts on the plan (``smores
+    route``, ``simulate``, ``execute``) calls this first, so a hand-edited document is one error, not a crash.
+
+    Parameters
+    ----------
+    plan : Plan
+        As rebuilt from its document (:func:`smores_cli.io.documents.read_plan`).
+    routed : bool
+        Also check the choreography: one schedule entry per action, naming the action's helper with its
+        ``pickup`` and ``release``, and a route for every module and helper.
+
+    Raises
+    ------
+    InputError
+        Naming the field (``groups[0].actions[1].to``, ``schedule[2].helper``, ``routes``) and the id.
+    """
+    floor = plan.assignment.floor
+    modules, helpers = set(floor.modules.ids), set(floor.helpers.ids)
+    root = plan.assignment.root_module
+    actions = {}
+    for g, group in enumerate(plan.groups):
+        for i, a in enumerate(group.actions):
+            where = f"groups[{g}].actions[{i}]"
+            for key, value, known, what in (("module", a.module, modules - {root},
+                                             "a module of the floor other than the root module"),
+                                            ("to", a.to, modules, "a module of the floor"),
+                                            ("helper", a.helper, helpers | {None}, "a helper of the floor or null")):
+                if value not in known:
+                    raise InputError(f"{value!r} is not {what}", field=f"{where}.{key}",
+                                     expected=f"{what} (ids keep their JSON type: 1 and '1' differ)")
+            if a.module in actions:
+                raise InputError(f"module {a.module!r} docks twice (also {actions[a.module][0]})", field=where,
+                                 expected="one action per module")
+            actions[a.module] = (where, a)
+    if not routed or plan.choreography is None:
+        return
+    chor = plan.choreography
+    scheduled = {}
+    for i, s in enumerate(chor.schedule):
+        where = f"schedule[{i}]"
+        if s.module not in actions:
+            raise InputError(f"module {s.module!r} is scheduled but has no action in groups", field=f"{where}.module",
+                             expected="a module that an action of groups docks")
+        if s.module in scheduled:
+            raise InputError(f"module {s.module!r} is scheduled twice (also {scheduled[s.module]})", field=where,
+                             expected="one schedule entry per action")
+        a = actions[s.module][1]
+        if s.to != a.to or s.helper != a.helper:
+            raise InputError(f"module {s.module!r} is scheduled to dock to {s.to!r} with helper {s.helper!r}, but its "
+                             f"action docks it to {a.to!r} with helper {a.helper!r}", field=where,
+                             expected=f"the {actions[s.module][0]} action's 'to' and 'helper'")
+        if s.helper is not None and (s.pickup is None or s.release is None):
+            raise InputError(f"module {s.module!r} is scheduled with helper {s.helper!r} but no pickup and release "
+                             "times", field=where, expected="'pickup' and 'release' with a helper")
+        scheduled[s.module] = where
+    for m, (where, _) in actions.items():
+        if m not in scheduled:
+            raise InputError(f"the action of module {m!r} ({where}) is not scheduled", field="schedule",
+                             expected="one schedule entry per action")
+    missing = [e for e in (*floor.modules.ids, *floor.helpers.ids) if e not in chor.routes]
+    if missing:
+        more = f" ({len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise InputError(f"{'helper' if missing[0] in helpers else 'module'} {missing[0]!r} has no route{more}",
+                         field="routes", expected="a route for every module and helper of the floor")

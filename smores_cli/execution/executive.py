@@ -53,6 +53,7 @@ from smores_cli.core import (
     Face,
     InputError,
     Plan,
+    check_plan_references,
     check_poses,
     compose,
     connection_key,
@@ -60,7 +61,6 @@ from smores_cli.core import (
     frame_onto,
     id_key,
 )
-from smores_cli.io import documents as docs
 
 from .control import (
     Reference,
@@ -143,13 +143,13 @@ def _lead(start, goal) -> float:
 
 def require_routes(plan: Plan) -> None:
     """Raise :class:`InputError` unless ``plan`` has routes and a schedule to execute, naming only ids of its
-    floor (:func:`~smores_cli.io.documents.check_plan_references`), whose poses pass the planner's rule
+    floor (:func:`~smores_cli.core.check_plan_references`), whose poses pass the planner's rule
     (:func:`~smores_cli.core.check_poses`: distinct ids, finite numbers, a floor the grid can cover)."""
     if plan.choreography is None:
         raise InputError("the plan has no routes: run `smores plan` (routes are on by default) or "
                          "`smores route` first", field="routes", expected="a routed plan")
     check_poses(plan.assignment.floor, plan.assignment.unfolding.topology.module_width)
-    docs.check_plan_references(plan, routed=True)
+    check_plan_references(plan, routed=True)
 
 
 class _Step:
