@@ -402,8 +402,9 @@ OFF_THE_FLOOR = {  # id: (edit of the routed mobile-manipulator plan, field, wha
                                          d["initial"]["helpers"].append({"id": "H", "x": 1, "y": 1, "theta": 0}),
                                          d["routes"].__setitem__("H", [[0, 1, 1, 0]])],
                               "schedule[0]", ("no pickup and release",)),
-    "far-start": (lambda d: _set(d, ["initial", "modules", 0, "x"], 1.0e6), "modules.0", ("the floor spans",)),
-    "start-1e308": (lambda d: _set(d, ["initial", "modules", 0, "x"], 1.0e308), "modules.0", ("the floor spans",)),
+    "far-start": (lambda d: _set(d, ["initial", "modules", 0, "x"], 900.0), "modules.0", ("the floor spans",)),
+    "start-1e308": (lambda d: _set(d, ["initial", "modules", 0, "x"], 1.0e308), "initial.modules[0].x",
+                    ("1e+308 is out of range", "from -1000 to 1000")),
     "helper-id-clash": (lambda d: d["initial"]["helpers"].append({"id": "1", "x": 1, "y": 1, "theta": 0}),
                         "helpers.1", ("helper id '1' clashes with module id 1",)),
 }
@@ -425,6 +426,34 @@ def test_routing_a_plan_that_names_ids_off_its_floor_is_one_line(jobs, tmp_path,
     _write(tmp_path, {"plan.json": _edited(_plan_text(jobs["plan"]), edit)})
     r = run(["route", "plan.json", "-o", "out.json"], tmp_path)
     assert_error(r, "plan.json", field, *says)
+    assert_no_output_file(tmp_path)
+
+
+def _first_turn_row(d):
+    """The route and row index of the routed plan's first row whose heading differs from the row before."""
+    for e, rows in d["routes"].items():
+        for i in range(1, len(rows)):
+            if rows[i][3] != rows[i - 1][3]:
+                return e, i
+    raise AssertionError("no route turns")
+
+
+@pytest.mark.parametrize("case, says", [
+    ("start-x-1e308", "1e+308 is out of range"),  # the check's k-d tree overflowed
+    ("route-heading-1e9", "1000000000.0 is out of range"),  # swept at this heading the check never ended
+    ("route-x-1e308", "1e+308 is out of range"),
+])
+def test_checking_a_plan_with_absurd_numbers_is_one_line(jobs, tmp_path, case, says):
+    doc = json.loads(_plan_text(jobs["plan"]))
+    if case == "start-x-1e308":
+        doc["initial"]["modules"][0]["x"], field = 1.0e308, "initial.modules[0].x"
+    else:
+        e, i = _first_turn_row(doc)
+        column = 3 if "heading" in case else 1
+        doc["routes"][e][i][column], field = (1.0e9 if column == 3 else 1.0e308), f"routes.{e}[{i}][{column}]"
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    r = run(["check", "plan.json", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", field, says, "from -1000")
     assert_no_output_file(tmp_path)
 
 

@@ -113,8 +113,10 @@ def _explain(err) -> tuple[str, str | None]:
     return err.message, desc
 
 
+_ROUTE_BOUND = 1_000_000  # |t| s, |x| m, |y| m, |theta| rad of a route row: far beyond any plan, never overflowing
 _ROUTES = {"type": "object", "additionalProperties": {"type": "array", "minItems": 1, "items": {
-    "type": "array", "minItems": 4, "maxItems": 4, "items": {"type": "number"}}}}
+    "type": "array", "minItems": 4, "maxItems": 4,
+    "items": {"type": "number", "minimum": -_ROUTE_BOUND, "maximum": _ROUTE_BOUND}}}}
 """The schema of a plan's ``routes`` (but its description) that :func:`_without_rows` tests by itself."""
 
 _NUMBER = frozenset((int, float))  # what JSON numbers load as; bool is not a JSON number
@@ -131,13 +133,15 @@ def _without_rows(data, name: str):
     if not isinstance(sub, dict) or {k: v for k, v in sub.items() if k != "description"} != _ROUTES \
             or not isinstance(data, dict) or type(data.get("routes")) is not dict:
         return None
-    number = _NUMBER
+    number, bound = _NUMBER, _ROUTE_BOUND
     for rows in data["routes"].values():
         if type(rows) is not list or not rows:
             return None
         for row in rows:
             if type(row) is not list or len(row) != 4 or type(row[0]) not in number or type(row[1]) not in number \
-                    or type(row[2]) not in number or type(row[3]) not in number:
+                    or type(row[2]) not in number or type(row[3]) not in number \
+                    or not (-bound <= row[0] <= bound and -bound <= row[1] <= bound and -bound <= row[2] <= bound
+                            and -bound <= row[3] <= bound):
                 return None
     return {**data, "routes": {k: rows[:1] for k, rows in data["routes"].items()}}
 
