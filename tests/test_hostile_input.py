@@ -478,6 +478,23 @@ def test_a_deploy_phase_of_a_module_off_the_topology_is_one_line(tmp_path):
     assert_no_output_file(tmp_path)
 
 
+@pytest.mark.parametrize("field", ["duration", "trajectories[0].samples[1][0]"])
+def test_a_deploy_phase_longer_than_a_day_is_one_line(tmp_path, field):
+    walker = EXAMPLES / "walker-standing"
+    made = run(["plan", walker / "topology.yaml", walker / "poses.yaml", "--deploy"], tmp_path)
+    assert made.rc == 0, made.err
+
+    def edit(d):
+        if field == "duration":
+            d["deploy"]["duration"] = 1.0e308  # simulate's deploy clock overflowed
+        else:
+            d["deploy"]["trajectories"][0]["samples"][1][0] = 1.0e308
+    _write(tmp_path, {"plan.json": _edited(made.out, edit)})
+    r = run(["simulate", "plan.json", "--engine", "ideal", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", f"deploy.{field}", "1e+308 is out of range", "86400")
+    assert_no_output_file(tmp_path)
+
+
 @pytest.mark.parametrize("column", ["instance", "mode", "success"])
 def test_a_results_row_without_its_instance_mode_or_success_is_one_line(tmp_path, column):
     cells = next(csv.reader(["a/s0-paper,a,2,0,file,0,paper,plan,0.0,0.0,true,1,1,12.5,12.5,,,0.01,0.02,,,"]))
