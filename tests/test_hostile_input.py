@@ -457,6 +457,17 @@ def test_checking_a_plan_with_absurd_numbers_is_one_line(jobs, tmp_path, case, s
     assert_no_output_file(tmp_path)
 
 
+@pytest.mark.parametrize("x", [1.0e6, 1.0e308])
+def test_routing_a_plan_with_a_target_moved_away_is_one_line(jobs, tmp_path, x):
+    doc = json.loads(_plan_text(jobs["plan"]))
+    moved = next(m for m in doc["targets"] if m != str(doc["root"]["module"]))
+    doc["targets"][moved]["x"] = x  # the routing grid covered it: routing hung (1e6) or overflowed (1e308)
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    r = run(["route", "plan.json", "-o", "out.json"], tmp_path)
+    assert_error(r, "plan.json", f"targets.{moved}", "is not where the unfolding puts it")
+    assert_no_output_file(tmp_path)
+
+
 def test_a_reconfiguration_with_an_unknown_face_is_one_line(tmp_path):
     walker = EXAMPLES / "reconfigure-walker-to-arm"
     _write(tmp_path, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\n"})

@@ -19,6 +19,7 @@ from smores_cli.core import (
     Kinematics,
     check_plan_references,
     check_poses,
+    check_targets,
     overload_text,
 )
 from smores_cli.core import validate as validate_core
@@ -168,8 +169,9 @@ def route(document, routing, output):
     else:
         sequenced = call_core(sequence_plan, call_core(docs.read_assignment, doc, sources={"topology": src}),
                               sources={"topology": src, "poses": src})
-    a = sequenced.assignment  # the floor by plan's rule: the routing grid covers it
-    call_core(check_poses, a.floor, a.unfolding.topology.module_width, sources={"topology": src})
+    a = sequenced.assignment  # the floor by plan's rule and the targets where the unfolding puts them: the
+    call_core(check_poses, a.floor, a.unfolding.topology.module_width, sources={"topology": src})  # grid covers both
+    call_core(check_targets, sequenced, sources={"topology": src})
     sequenced = call_core(route_plan, sequenced, routing["schedule"], routing["kinematics"], routing["progress"],
                           sources={"topology": src})
     emit(docs.plan_document(sequenced), output)

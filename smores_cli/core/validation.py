@@ -29,12 +29,13 @@ from scipy.spatial import cKDTree
 
 from .dofs import TILT_LIMIT, TILT_SLACK, Dof
 from .errors import InputError
-from .geometry import Face
+from .geometry import Face, compose, wrap_angle
 from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
 __all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
-           "check_joints", "check_kinematics", "check_plan_references", "check_poses", "check_structure", "overlapping", "validate"]
+           "check_joints", "check_kinematics", "check_plan_references", "check_poses", "check_structure",
+           "check_targets", "overlapping", "validate"]
 
 MAX_ID_BYTES = 64
 """Longest module id, bytes of UTF-8 of its text (``str(id)``): the hardware protocol's limit (docs/protocol.md)."""
@@ -419,3 +420,33 @@ def check_plan_references(plan: Plan, *, routed: bool = True) -> None:
         more = f" ({len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"{'helper' if missing[0] in helpers else 'module'} {missing[0]!r} has no route{more}",
                          field="routes", expected="a route for every module and helper of the floor")
+
+
+TARGET_TOLERANCE = 1e-6
+"""How far (m, rad) a plan's target pose may lie from where the unfolding puts it (documents round to 1e-9)."""
+
+
+def check_targets(plan: Plan) -> None:
+    """Refuse a plan whose target poses are not the unfolding's (Eq. 2: the unfolded poses composed onto
+    the root module's start pose, each on the module assigned to it), as a hand-edited document may hold.
+
+    The routing grid covers the floor and the targets, so a target moved far away would make routing
+    take unbounded memory and time.
+
+    Raises
+    ------
+    InputError
+        Naming ``targets.<module>``, the pose found and the pose the unfolding gives.
+    """
+    a = plan.assignment
+    local = a.unfolding.poses()
+    world = compose(a.floor.modules.pose(a.root_module), local.array)
+    for v, want in zip(local.ids, world):
+        m = a.mapping[v]
+        got = a.targets.pose(m)
+        if not (abs(got[0] - want[0]) <= TARGET_TOLERANCE and abs(got[1] - want[1]) <= TARGET_TOLERANCE
+                and abs(wrap_angle(got[2] - want[2])) <= TARGET_TOLERANCE):
+            raise InputError(f"module {m!r}'s target ({got[0]:.6g}, {got[1]:.6g}, {got[2]:.6g}) is not where the "
+                             f"unfolding puts it", field=f"targets.{m}",
+                             expected=f"({want[0]:.6g}, {want[1]:.6g}, {want[2]:.6g}): the root module's start "
+                             "composed with the unfolded pose of its role (Eq. 2)")
