@@ -12,10 +12,10 @@ from smores_cli.motion.primitives import min_distance
 from smores_cli.motion.spacetime import (
     Grid,
     Reservations,
-    Unreachable,
     clearance_radius,
     distance_field,
     search,
+    walled_in,
 )
 
 MOVES = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
@@ -117,18 +117,18 @@ def test_a_node_walled_in_by_idle_modules_is_out_of_reach_until_one_leaves():
     pocket, start = grid.node(3, 3), grid.node(0, 0)
     for i, (di, dj) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
         res.set_idle(f"m{i}", grid.node(3 + di, 3 + dj), 2 if i else 7)  # m0 stands there from step 7 only
-    assert Unreachable(res.reach(grid, pocket, 7, "me"), 64).excludes(start)
-    assert not Unreachable(res.reach(grid, pocket, 6, "me"), 64).excludes(start)  # m0 is not there yet
-    assert not Unreachable(res.reach(grid, pocket, 7, "m1"), 64).excludes(start)  # m1 may drive off its node
-    assert not Unreachable(res.reach(grid, pocket, 7, "me"), 0).excludes(start)  # no budget: nothing proven
+    assert walled_in(res.reach(grid, pocket, 7, "me"), start, 64)
+    assert not walled_in(res.reach(grid, pocket, 6, "me"), start, 64)  # m0 is not there yet
+    assert not walled_in(res.reach(grid, pocket, 7, "m1"), start, 64)  # m1 may drive off its node
+    assert not walled_in(res.reach(grid, pocket, 7, "me"), start, 0)  # no budget: nothing proven
     res.clear_idle("m2", 9)
-    assert not Unreachable(res.reach(grid, pocket, 9, "me"), 64).excludes(start)
+    assert not walled_in(res.reach(grid, pocket, 9, "me"), start, 64)
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 10**6), st.floats(0.0, 0.6), st.integers(0, 12))
 def test_search_never_reaches_a_goal_proven_out_of_reach(seed, density, k0):
-    """What :class:`Unreachable` excludes from a goal's side, :func:`search` from the start cannot reach:
+    """What :func:`walled_in` proves out of reach from a goal's side, :func:`search` from the start cannot reach:
     structure, idle modules and walls from any step, held steps, turns and a distance field included."""
     rng = np.random.default_rng(seed)
     grid = Grid(0.1, (0, 0), (5, 4))
@@ -151,11 +151,11 @@ def test_search_never_reaches_a_goal_proven_out_of_reach(seed, density, k0):
     flood = _bfs(grid, [goal], stays - {goal}, walls)
     assert set(res.reach(grid, goal, k0, "me")) == {n for n, d in enumerate(flood) if d >= 0}
     path = search(res, grid, "me", start, 0, k0, goal, lambda k: True, turn_steps=2, max_expansions=50000)
-    walled = Unreachable(res.reach(grid, goal, k0, "me"), grid.size).excludes(start)
+    walled = walled_in(res.reach(grid, goal, k0, "me"), start, grid.size)
     assert not (walled and path is not None)
     if not walled and all(n not in res.structure and n not in res.idle for n in (start, goal)):
         # with both ends passable the flood from the start side sees the goal too (the moves are symmetric)
-        assert not Unreachable(res.reach(grid, start, k0, "me"), grid.size).excludes(goal)
+        assert not walled_in(res.reach(grid, start, k0, "me"), goal, grid.size)
 
 
 def test_a_smaller_clearance_radius_would_not_keep_edges_w_away():

@@ -12,16 +12,7 @@ import sys
 
 import click
 
-from smores_cli.core import (
-    JOINT_SPEED,
-    SMORES_EP,
-    InputError,
-    Kinematics,
-    check_plan_references,
-    check_poses,
-    check_targets,
-    overload_text,
-)
+from smores_cli.core import JOINT_SPEED, SMORES_EP, InputError, Kinematics, check_plan_inputs, overload_text
 from smores_cli.core import validate as validate_core
 from smores_cli.io import documents as docs
 from smores_cli.io import load_json, load_poses, load_topology, summary_text
@@ -165,13 +156,10 @@ def route(document, routing, output):
     doc, src = load_json(document, "assigned", formats=(docs.ASSIGNED, docs.PLAN))
     if doc["format"] == docs.PLAN:
         sequenced = call_core(docs.read_plan, doc, sources={"topology": src})
-        call_core(check_plan_references, sequenced, routed=False, sources={"topology": src})
     else:
         sequenced = call_core(sequence_plan, call_core(docs.read_assignment, doc, sources={"topology": src}),
                               sources={"topology": src, "poses": src})
-    a = sequenced.assignment  # the floor by plan's rule and the targets where the unfolding puts them: the
-    call_core(check_poses, a.floor, a.unfolding.topology.module_width, sources={"topology": src})  # grid covers both
-    call_core(check_targets, sequenced, sources={"topology": src})
+    call_core(check_plan_inputs, sequenced, routed=False, sources={"topology": src})
     sequenced = call_core(route_plan, sequenced, routing["schedule"], routing["kinematics"], routing["progress"],
                           sources={"topology": src})
     emit(docs.plan_document(sequenced), output)

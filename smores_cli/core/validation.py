@@ -34,7 +34,8 @@ from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
 __all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
-           "check_joints", "check_kinematics", "check_plan_references", "check_poses", "check_structure",
+           "check_joints", "check_kinematics", "check_plan_inputs", "check_plan_references", "check_poses",
+           "check_structure",
            "check_targets", "overlapping", "validate"]
 
 MAX_ID_BYTES = 64
@@ -450,3 +451,20 @@ def check_targets(plan: Plan) -> None:
                              f"unfolding puts it", field=f"targets.{m}",
                              expected=f"({want[0]:.6g}, {want[1]:.6g}, {want[2]:.6g}): the root module's start "
                              "composed with the unfolded pose of its role (Eq. 2)")
+
+
+def check_plan_inputs(plan: Plan, *, routed: bool) -> None:
+    """What a command acting on a plan read from a document needs of it, in one call: the floor by the
+    planner's rule (:func:`check_poses`), ids of that floor only (:func:`check_plan_references`), and, to
+    route it (``routed`` False), targets where the unfolding puts them (:func:`check_targets`; the routing
+    grid covers them).  With ``routed``, the schedule and routes are checked instead.
+
+    Raises
+    ------
+    InputError
+        The first fault, as those functions name it.
+    """
+    check_poses(plan.assignment.floor, plan.assignment.unfolding.topology.module_width)
+    check_plan_references(plan, routed=routed)
+    if not routed:
+        check_targets(plan)

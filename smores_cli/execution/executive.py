@@ -53,8 +53,7 @@ from smores_cli.core import (
     Face,
     InputError,
     Plan,
-    check_plan_references,
-    check_poses,
+    check_plan_inputs,
     compose,
     connection_key,
     fit_rigid,
@@ -143,13 +142,11 @@ def _lead(start, goal) -> float:
 
 def require_routes(plan: Plan) -> None:
     """Raise :class:`InputError` unless ``plan`` has routes and a schedule to execute, naming only ids of its
-    floor (:func:`~smores_cli.core.check_plan_references`), whose poses pass the planner's rule
-    (:func:`~smores_cli.core.check_poses`: distinct ids, finite numbers, a floor the grid can cover)."""
+    floor, whose poses pass the planner's rule (:func:`~smores_cli.core.check_plan_inputs`)."""
     if plan.choreography is None:
         raise InputError("the plan has no routes: run `smores plan` (routes are on by default) or "
                          "`smores route` first", field="routes", expected="a routed plan")
-    check_poses(plan.assignment.floor, plan.assignment.unfolding.topology.module_width)
-    check_plan_references(plan, routed=True)
+    check_plan_inputs(plan, routed=True)
 
 
 class _Step:

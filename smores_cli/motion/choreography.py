@@ -71,11 +71,11 @@ from .joining import axis_heading, axis_of, join_grid
 from .spacetime import (
     Grid,
     Reservations,
-    Unreachable,
     breadth_first,
     distance_field,
     flood_states,
     search,
+    walled_in,
 )
 from .staging import NEAR, helper_points
 
@@ -239,14 +239,15 @@ class _Planner:
                     break
         # a search for a node walled in by structure or idle modules fails, after all its expansions: a
         # flood from the node (out of a small pocket, cheaper than the search) proves it
-        def walled_in(p):
-            return Unreachable(res.reach(grid, p, ent.since, e), _REACH_BUDGET).excludes(ent.node)
+        @functools.cache
+        def shut(p):
+            return walled_in(res.reach(grid, p, ent.since, e), ent.node, _REACH_BUDGET)
 
         paths = (search(res, grid, e, ent.node, ent.axis, ent.since, p,
                         lambda k, p=p: res.forever_free(p, k, (e,)), self.turn_steps, max_expansions=4000)
-                 for p in cands[:6] if not walled_in(p))
+                 for p in cands[:6] if not shut(p))
         path = next((p for p in paths if p is not None), None)
-        if path is None and cands and not all(map(walled_in, cands)):
+        if path is None and cands and not all(map(shut, cands)):
             since = ent.since
             field = self.field_at(cands, since)
             if field[ent.node] >= 0:

@@ -56,7 +56,8 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from smores_cli.core import point_path_distance
 
-__all__ = ["Grid", "Reservations", "Unreachable", "breadth_first", "clearance_radius", "distance_field", "flood_states", "search"]
+__all__ = ["Grid", "Reservations", "breadth_first", "clearance_radius", "distance_field", "flood_states", "search",
+           "walled_in"]
 
 
 def clearance_radius(width: float, cell: float) -> float:
@@ -206,8 +207,9 @@ def flood_states(grid: Grid, seeds, passable, walled, turnable, reached: set) ->
     return added
 
 
-def breadth_first(grid: Grid, start: int, passable, walls=None):
-    """Nodes reachable from ``start`` over ``passable`` nodes, nearest first.
+def breadth_first(grid: Grid, start: int, passable, walls=None, at: float = math.inf):
+    """Nodes reachable from ``start`` over ``passable`` nodes, nearest first, not across ``walls`` (a dict
+    of edges ``(u, v)``, u < v, to the step they go up: those up at step ``at``, by default any).
 
     Yields ``(node, prev)``: ``prev`` maps every node seen so far to the one it
     was reached from (``start`` to ``None``), so a path can be read back.
@@ -219,7 +221,7 @@ def breadth_first(grid: Grid, start: int, passable, walls=None):
         yield u, prev
         for v in (*along_x[u], *along_y[u]):  # Grid.neighbours, in its order
             if v is not None and v not in prev and passable(v) \
-                    and not (walls and ((u, v) if u < v else (v, u)) in walls):
+                    and not (walls and (e := (u, v) if u < v else (v, u)) in walls and walls[e] <= at):
                 prev[v] = u
                 queue.append(v)
 
@@ -293,7 +295,6 @@ class Reservations:
         self.busy: dict = {}       # k * size + node -> tuple of owners (modules on the grid)
         self.offgrid: dict = {}    # the same for docking manoeuvres (off the grid) and virtual nodes
         self.last: dict = {}       # node -> last busy step
-        self.last_off: dict = {}   # node -> last off-grid step
         # node -> [k0, k1) step spans ever held busy (off-grid), merged where they follow on; a span stays
         # after a release: every step a holder may have is in one (what :meth:`forever_free` scans)
         self.spans: dict = {}
@@ -506,10 +507,9 @@ class Reservations:
         for key in range(k0 * size + node, k1 * size + node, size):
             v = get(key)
             table[key] = owners if v is None else tuple(dict.fromkeys(v + owners))
-        last = self.last_off if offgrid else self.last
         if k1 > k0:
-            if last.get(node, -1) < k1 - 1:
-                last[node] = k1 - 1
+            if not offgrid and self.last.get(node, -1) < k1 - 1:
+                self.last[node] = k1 - 1
             spans = (self.spans_off if offgrid else self.spans).setdefault(node, [])
             if spans and spans[-1][0] <= k0 <= spans[-1][1]:
                 if k1 > spans[-1][1]:
@@ -558,27 +558,15 @@ class Reservations:
         others standing idle since ``k`` or before, walls up at ``k`` (all stay
         so).  Held steps, turns and headings are ignored, so this is a superset
         of the nodes :func:`search` from step ``k`` can enter: a goal it never
-        yields is one that search cannot reach.
+        yields is one that search cannot reach (:func:`walled_in`).
         """
-        structure, idle, walls = self.structure.get, self.idle.get, self.walls.get
-        inf = math.inf
+        structure, idle = self.structure.get, self.idle.get
 
         def passable(v):
-            if structure(v, inf) <= k:
-                return False
             d = idle(v)
-            return d is None or d[0] == owner or d[1] > k
+            return structure(v, math.inf) > k and (d is None or d[0] == owner or d[1] > k)
 
-        along_x, along_y = grid.along
-        seen, queue = {start}, deque([start])
-        while queue:
-            u = queue.popleft()
-            yield u
-            for v in (*along_x[u], *along_y[u]):
-                if v is not None and v not in seen and passable(v) \
-                        and walls((u, v) if u < v else (v, u), inf) > k:
-                    seen.add(v)
-                    queue.append(v)
+        return (v for v, _ in breadth_first(grid, start, passable, self.walls, at=k))
 
     def add_structure(self, nodes, since: int):
         log = self._structure_log
@@ -588,33 +576,14 @@ class Reservations:
                 log.add((n, since))
 
 
-class Unreachable:
-    """Which goals a module provably cannot reach: :meth:`Reservations.reach`, explored lazily.
-
-    ``excludes(goal)`` is True only once the whole reachable set has been seen
-    without ``goal`` in it; the exploration stops after ``budget`` nodes (then
-    nothing more is excluded), so the test costs at most that many steps of a
-    breadth-first search, less than the A* search it may save.
-    """
-
-    def __init__(self, nodes, budget: int):
-        self._nodes, self._budget = nodes, budget
-        self.seen: set = set()
-        self.complete = False  # every reachable node seen
-
-    def excludes(self, goal: int) -> bool:
-        seen = self.seen
-        if goal in seen:
+def walled_in(nodes, goal: int, budget: int) -> bool:
+    """Whether ``nodes`` (:meth:`Reservations.reach`, read lazily) run out within ``budget`` nodes without
+    ``goal``: proof that ``goal`` cannot be reached.  False also when the budget runs out first, so the
+    test costs at most ``budget`` steps of a breadth-first search, less than the A* search it may save."""
+    for i, v in enumerate(nodes):
+        if v == goal or i >= budget:
             return False
-        while not self.complete and len(seen) < self._budget:
-            v = next(self._nodes, None)
-            if v is None:
-                self.complete = True
-                break
-            seen.add(v)
-            if v == goal:
-                return False
-        return self.complete
+    return True
 
 
 class _SinceLog:
