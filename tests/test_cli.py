@@ -174,6 +174,12 @@ BAD_TOPOLOGIES = [
          "  - {a: 0, face_a: B, b: 1, face_b: B, orientation: 1}\n", "t.yaml:3", "connections[0].orientation",
          "orientation 1", "expected orientation 0"),
     topo("two-modules-one-spot", HOOK, "t.yaml:7", "connections[3]", "modules 0 and 4", "Definition 1"),
+    # a character YAML does not allow: its line and column, not PyYAML's position in the stream
+    topo("nul-byte", PAIR.replace("face_b: B}", "face_b: B}\x00", 1), "t.yaml:4", None,
+         "unacceptable character #x0000 at column 39", "expected printable characters"),
+    # a key that is no module id is spelt as YAML spells it, in the field and the message
+    topo("joints-null-key", PAIR + "joints:\n  null: {pan: 0}\n", "t.yaml:6", "joints.null",
+         "null is not a module id"),
     Bad("missing-file", ("validate", "nope.yaml", "-o", "out.json"), {}, "nope.yaml", None, ("no such file",), True),
     Bad("stdin", ("unfold", "-"), {}, "<stdin>:5", "connections[1].face_b", ("'Q'",),
         stdin=PAIR + "  - {a: 1, face_a: T, b: 0, face_b: Q}\n"),
@@ -186,6 +192,8 @@ BAD_POSES = [
           output=True),
     floor("nan", POSES.replace("x: 0.3", "x: .nan"), "p.yaml:3", "modules.b.x", "nan", "finite"),
     floor("inf", POSES.replace("x: 0.3, y: 0.0", "x: 0.3, y: -.inf"), "p.yaml:3", "modules.b.y", "-inf", "finite"),
+    floor("helper-true-key", POSES + "helpers:\n  true: {x: 1, y: 1, theta: 0}\n", "p.yaml:5", "helpers.true",
+          "true is not a module id"),
     floor("too-close", POSES.replace("x: 0.3", "x: 0.05"), "p.yaml:3", "modules.b", "'a' and 'b'", "0.05",
           "0.08 m apart", output=True),
 ]
@@ -264,6 +272,10 @@ def jobs(tmp_path_factory):
     submit("usage:missing-argument", run, ["plan", "t.yaml", "-o", "out.json"], usage)
     submit("unwritable-output", run, ["validate", "t.yaml", "-o", "t.yaml/out.json"],
            _write(folder("unwritable"), {"t.yaml": PAIR}))
+    kinds = _write(folder("path-kinds"), {"t.yaml": PAIR, "p.yaml": POSES, "a-file": ""})
+    (kinds / "a-dir").mkdir()
+    for name, args in PATH_KINDS.items():
+        submit(f"path-kind:{name}", run, args, kinds)
     yield futures
     pool.shutdown(wait=True, cancel_futures=True)
 
@@ -321,6 +333,35 @@ def test_assign_rejects_a_plan_document(jobs):
 def test_unwritable_output_is_an_error_not_a_traceback(jobs):
     r = jobs["unwritable-output"].result()
     assert_error(r, "t.yaml/out.json", None, "cannot write", "t.yaml")
+
+
+PATH_KINDS = {  # a path of the wrong kind, as an argument or option: (where, field, what it says)
+    "input-folder": ["validate", "a-dir"],
+    "poses-folder": ["plan", "t.yaml", "a-dir"],
+    "output-folder": ["validate", "t.yaml", "-o", "a-dir"],
+    "log-folder": ["simulate", "t.yaml", "--log", "a-dir"],
+    "run-folder": ["plot", "a-dir", "-o", "out.png"],
+    "results-file": ["batch", "t.yaml", "-o", "a-file"],
+}
+PATH_SAYS = {
+    "input-folder": ("a-dir", "TOPOLOGY", "is a directory, not a file"),
+    "poses-folder": ("a-dir", "POSES", "is a directory, not a file"),
+    "output-folder": ("a-dir", "--output", "is a directory, not a file"),
+    "log-folder": ("a-dir", "--log", "is a directory, not a file"),
+    "run-folder": ("a-dir", "RUN.mcap|results.csv", "is a directory, not a file"),
+    "results-file": ("a-file", "--output", "is a file, not a directory"),
+}
+
+
+@pytest.mark.parametrize("name", PATH_KINDS)
+def test_a_path_of_the_wrong_kind_is_a_bad_file_not_a_usage_error(jobs, name):
+    """A folder where a file goes (or a file where the results folder goes) is one line and exit 1, like a
+    missing file, before anything is read or written."""
+    r = jobs[f"path-kind:{name}"].result()
+    where, field, says = PATH_SAYS[name]
+    assert_error(r, where, field, says)
+    assert sorted(p.name for p in r.folder.iterdir()) == ["a-dir", "a-file", "p.yaml", "t.yaml"]
+    assert not any((r.folder / "a-dir").iterdir())
 
 
 @pytest.mark.parametrize("name, says", [

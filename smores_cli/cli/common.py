@@ -10,6 +10,7 @@ command module that runs, never by ``smores --help`` or ``--version``.
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from smores_cli.io import dumps, locate_error, schemas, write_text
 
 __all__ = [
     "MODULE_WIDTH",
+    "FilePath",
     "Progress",
     "call_core",
     "emit",
@@ -66,11 +68,36 @@ def warn_dropped(topology):
                    f"{c.b!r}.{c.face_b.value} (--spanning-tree)", err=True)
 
 
-output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+class FilePath(click.Path):
+    """click's :class:`~click.Path` whose refusals are a bad file like any other: one line, exit 1.
+
+    A folder where a file goes (or a file where a folder goes), or an existing
+    path that cannot be written, is an :class:`~smores_cli.core.InputError`
+    naming the path and the option, as a missing or unreadable file is when it
+    is read; not click's usage error (exit 2, four lines).
+    """
+
+    def convert(self, value, param, ctx):
+        path = os.fsdecode(value)
+        if not (self.allow_dash and path == "-"):
+            field = None if param is None else (param.opts[-1] if isinstance(param, click.Option)
+                                                 else param.human_readable_name)
+            if not self.dir_okay and os.path.isdir(path):
+                raise InputError("is a directory, not a file", file=path, field=field, expected="a file path")
+            if not self.file_okay and os.path.exists(path) and not os.path.isdir(path):
+                raise InputError("is a file, not a directory", file=path, field=field, expected="a directory path")
+            try:
+                return super().convert(value, param, ctx)
+            except click.BadParameter as exc:
+                raise InputError(exc.message, file=path, field=field) from None
+        return super().convert(value, param, ctx)
+
+
+output_option = click.option("-o", "--output", type=FilePath(dir_okay=False, writable=True), default=None,
                              help="Write the JSON here (atomically) instead of stdout.")
 spanning_option = click.option("--spanning-tree", is_flag=True,
                                help="Drop connections that close loops (reported) instead of rejecting the topology.")
-input_path = click.Path(dir_okay=False, allow_dash=True)
+input_path = FilePath(dir_okay=False, allow_dash=True)
 
 
 def schema_range(name: str, *path: str):

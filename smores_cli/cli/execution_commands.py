@@ -15,7 +15,7 @@ import click
 
 from smores_cli.core import ExecutionError, InputError, SmoresError
 
-from .common import MODULE_WIDTH, Progress, call_core, emit, input_path, output_option
+from .common import MODULE_WIDTH, FilePath, Progress, call_core, emit, input_path, output_option
 
 __all__ = ["emulate", "execute", "plot", "simulate"]
 
@@ -32,7 +32,7 @@ def _key(key_file, read_key):
 
 @click.command()
 @click.argument("plan_file", metavar="PLAN", type=input_path)
-@click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
+@click.option("--log", "log_path", type=FilePath(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the motion-capture noise.")
 @click.option("--pose-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
@@ -72,7 +72,7 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 @click.option("--plan", "plan_file", type=input_path, default=None,
               help="Instead of POSES: the modules and helpers where this plan starts, holding a "
                    "reconfiguration's initial connections.")
-@click.option("--fleet-out", required=True, type=click.Path(dir_okay=False, writable=True),
+@click.option("--fleet-out", required=True, type=FilePath(dir_okay=False, writable=True),
               help="Write the fleet file (where each module and the motion capture listen) once serving.")
 @click.option("--bind", default="127.0.0.1", show_default=True, help="Address the virtual modules listen on.")
 @click.option("--base-port", type=click.IntRange(0, 65535), default=0, show_default=True,
@@ -82,7 +82,7 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 @click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="Delay of every datagram in or out, s.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the packet loss.")
-@click.option("--state-out", type=click.Path(dir_okay=False, writable=True), default=None,
+@click.option("--state-out", type=FilePath(dir_okay=False, writable=True), default=None,
               help="On SIGINT/SIGTERM, write the final poses and connections here (JSON).")
 @click.option("--key-file", type=input_path, default=None,
               help="Shared key: refuse commands that are not signed with it (HMAC-SHA256).")
@@ -124,7 +124,7 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
 @click.argument("plan_file", metavar="PLAN", type=input_path)
 @click.option("--fleet", "fleet_file", required=True, type=input_path,
               help="The fleet file: modules: {id: {host, port}}, mocap: {host, port}.")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
+@click.option("--log", "log_path", type=FilePath(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--key-file", type=input_path, default=None, help="Shared key: sign every datagram with it.")
 @click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=None,
@@ -159,14 +159,14 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
 
 
 @click.command()
-@click.argument("run_file", metavar="RUN.mcap|results.csv", type=click.Path(dir_okay=False))
+@click.argument("run_file", metavar="RUN.mcap|results.csv", type=FilePath(dir_okay=False))
 @click.option("--kind", type=click.Choice(["paths", "alignment", "timeline", "joints", "scaling", "makespan"]), default=None,
               help="For a run log: paths, every module's path (Fig. 9/14/17, the default); alignment, pose "
                    "adjustment and approach (Fig. 12); timeline, a Gantt chart of the join, the actions and "
                    "the helpers' pickups; joints, a deploy phase's joint angles and torques.  For results.csv of smores "
                    "batch: makespan, per instance, paper vs pipelined schedule (the default); scaling, planning "
                    "time vs modules, log-log, with fitted slopes.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), required=True,
+@click.option("-o", "--output", type=FilePath(dir_okay=False, writable=True), required=True,
               help="The PNG to write (atomically).")
 def plot(run_file, kind, output):
     """Plot a run logged by smores simulate or smores execute, or the results.csv of smores batch."""

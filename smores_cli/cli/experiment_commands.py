@@ -14,7 +14,7 @@ import click
 
 from smores_cli.experiments import SHAPES
 
-from .common import MODULE_WIDTH, Progress, call_core, emit_text, input_path, schema_range
+from .common import MODULE_WIDTH, FilePath, Progress, call_core, emit_text, input_path, schema_range
 
 __all__ = ["batch", "generate"]
 
@@ -26,7 +26,7 @@ __all__ = ["batch", "generate"]
                    "--scheduler, the most runs on the cluster at a time [default: all].")
 @click.option("--scheduler", metavar="ADDRESS", default=None,
               help="Run on the Dask cluster whose scheduler listens here (tcp://host:port) instead of locally.")
-@click.option("-o", "--output", type=click.Path(file_okay=False, writable=True), default=None,
+@click.option("-o", "--output", type=FilePath(file_okay=False, writable=True), default=None,
               help="The results folder [default: results/<experiment name>/].")
 @click.option("--retry-failed", is_flag=True, help="Also run again the runs that finished failed.")
 def batch(experiment_file, jobs, scheduler, output, retry_failed):
@@ -62,7 +62,7 @@ def batch(experiment_file, jobs, scheduler, output, retry_failed):
 
 
 
-_yaml_output_option = click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
+_yaml_output_option = click.option("-o", "--output", type=FilePath(dir_okay=False, writable=True), default=None,
                                    help="Write the YAML here (atomically) instead of stdout.")
 
 

@@ -15,7 +15,7 @@ from smores_cli.core import Connection, Floor, InputError, JointAngles, Poses, T
 
 from .limits import MAX_DEPTH, MAX_DOCUMENT_BYTES, MAX_TEXT_BYTES, check_values, size_text
 from .schemas import check
-from .yaml_source import Source, field_path, parse_yaml
+from .yaml_source import Source, field_path, parse_yaml, yaml_text
 
 __all__ = ["DEFAULT_MODULE_WIDTH", "check_key_file", "load_fleet", "load_json", "load_poses", "load_topology",
            "read_text", "wrap_heading"]
@@ -148,7 +148,7 @@ def _joints(block, modules, source: Source) -> tuple:
     out = []
     for key, angles in block.items():
         if isinstance(key, bool) or not isinstance(key, (int, str)):
-            raise source.locate(InputError(f"{key!r} is not a module id", field=f"joints.{key}",
+            raise source.locate(InputError(f"{yaml_text(key)} is not a module id", field=field_path("joints", key, False),
                                            expected="an integer or a string"))
         out.append((by_text.get(str(key), key), JointAngles(**{k: float(v) for k, v in (angles or {}).items()})))
     return tuple(out)
@@ -158,7 +158,7 @@ def _poses(block: dict, group: str, source: Source) -> Poses:
     ids, rows = [], []
     for m, p in (block or {}).items():
         if isinstance(m, bool) or not isinstance(m, (int, str)):
-            raise source.locate(InputError(f"{m!r} is not a module id", field=f"{group}.{m}",
+            raise source.locate(InputError(f"{yaml_text(m)} is not a module id", field=field_path(group, m, False),
                                            expected="an integer or a string"))
         ids.append(m)
         rows.append([float(p["x"]), float(p["y"]), wrap_heading(float(p["theta"]))])

@@ -10,16 +10,23 @@ from smores_cli.core import InputError
 
 from .limits import MAX_ALIAS_NODES, MAX_DEPTH
 
-__all__ = ["Source", "field_path", "locate_error", "parse_yaml"]
+__all__ = ["Source", "field_path", "locate_error", "parse_yaml", "yaml_text"]
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 5x faster, same marks
 
 
 def field_path(parent: str, key, in_list: bool) -> str:
-    """Extend a field path: ``connections`` + 2 -> ``connections[2]``; ``modules`` + 0 -> ``modules.0``."""
+    """Extend a field path: ``connections`` + 2 -> ``connections[2]``; ``modules`` + 0 -> ``modules.0``; a key
+    that is not a string is spelt as in YAML (``joints.null``, ``modules.true``)."""
     if in_list:
         return f"{parent}[{key}]"
-    return f"{parent}.{key}" if parent else str(key)
+    text = key if isinstance(key, str) else yaml_text(key)
+    return f"{parent}.{text}" if parent else text
+
+
+def yaml_text(value) -> str:
+    """``value`` spelt as YAML writes it, for messages about a YAML file: ``null``, ``true``, ``1.5``, ``a``."""
+    return yaml.safe_dump(value, default_flow_style=True, width=10**9).removesuffix("...\n").strip()
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,11 @@ def parse_yaml(text: str, file: str):
         raise err.located(file=file) from None
     except yaml.MarkedYAMLError as exc:
         raise _syntax_error(exc, text, file) from None
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow: PyYAML gives its position only
+        raise InputError(f"YAML error: unacceptable character #x{exc.character:04x} at column "
+                         f"{exc.position - text.rfind(chr(10), 0, exc.position)}", file=file,
+                         line=text.count("\n", 0, exc.position) + 1,
+                         expected="printable characters, tabs and line breaks") from None
     except yaml.YAMLError as exc:
         raise InputError(f"YAML error: {exc}", file=file) from None
     return data, Source(file, lines)
