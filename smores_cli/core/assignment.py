@@ -24,7 +24,6 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from .errors import PlanningError
-from .geometry import compose
 from .model import Assignment, Floor, Poses, Unfolding
 
 __all__ = ["NETWORK_SIMPLEX_ABOVE", "assign", "root_module", "solve_assignment"]
@@ -86,8 +85,8 @@ def assign(unfolding: Unfolding, floor: Floor) -> Assignment:
     """
     modules = floor.modules
     m_tau = root_module(modules)
-    local = unfolding.poses()  # BFS order, tau first
-    world = compose(modules.pose(m_tau), local.array)
+    local = unfolding.placed(modules.pose(m_tau))  # BFS order, tau first
+    world = local.array
     others = [m for m in modules.ids if m != m_tau]
     start = np.array([modules.pose(m)[:2] for m in others]).reshape(-1, 2)
     cost = cdist(start, world[1:, :2]) if others else np.zeros((0, 0))

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import Face
+from .geometry import Face, compose
 
 __all__ = [
     "SCHEDULES",
@@ -222,6 +222,12 @@ class Unfolding:
         arr = np.array([[w * self.cells[v][0], w * self.cells[v][1], self.cells[v][2] * np.pi / 2] for v in ids])
         arr[:, 2] = np.where(arr[:, 2] >= np.pi, arr[:, 2] - 2 * np.pi, arr[:, 2])
         return Poses(ids, arr)
+
+    def placed(self, root_pose) -> Poses:
+        """World target poses of the roles (Eq. 2): the unfolded poses composed onto the pose
+        ``(x, y, theta)`` (m, m, rad) of the module that takes the root's role; BFS order, the root first."""
+        local = self.poses()
+        return Poses(local.ids, compose(root_pose, local.array))
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 from .dofs import TILT_LIMIT, TILT_SLACK, Dof
 from .errors import InputError
-from .geometry import Face, compose, wrap_angle
+from .geometry import Face, wrap_angle
 from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
@@ -440,9 +440,8 @@ def check_targets(plan: Plan) -> None:
         Naming ``targets.<module>``, the pose found and the pose the unfolding gives.
     """
     a = plan.assignment
-    local = a.unfolding.poses()
-    world = compose(a.floor.modules.pose(a.root_module), local.array)
-    for v, want in zip(local.ids, world):
+    placed = a.unfolding.placed(a.floor.modules.pose(a.root_module))
+    for v, want in zip(placed.ids, placed.array):
         m = a.mapping[v]
         got = a.targets.pose(m)
         if not (abs(got[0] - want[0]) <= TARGET_TOLERANCE and abs(got[1] - want[1]) <= TARGET_TOLERANCE
