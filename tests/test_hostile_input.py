@@ -146,6 +146,12 @@ SHAPES = [
     Bad("batch-seed-10-120", ("batch", "e.yaml", "-o", "out"),
         {"e.yaml": f"seeds: [{10**120}]\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds[0]",
         ("an integer of 121 digits is out of range", "from 0 to 4294967295"), output=False),
+    Bad("batch-nul-in-a-path", ("batch", "e.yaml", "-o", "out"),  # a traceback (ValueError: embedded null byte)
+        {"e.yaml": 'routes: false\ninstances:\n  - {name: a, topology: "a\\0b", poses: p.yaml}\n'}, "e.yaml:3",
+        "instances[0].topology", ("'a\\x00b' is not allowed", "no NUL character"), output=False),
+    Bad("batch-seeds-past-2-32", ("batch", "e.yaml", "-o", "out"),  # ran, with seeds the schema refuses one by one
+        {"e.yaml": "seeds: {start: 4294967295, count: 2}\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds.count",
+        ("2 seeds from 4294967295 go past 4294967295", "at most 1 seeds"), output=False),
     Bad("generated-floor-too-wide", ("generate", "poses", "t.yaml", "--spread", "100", "--min-gap", "0", "--seed", "0"),
         {"t.yaml": PAIR}, "spread", None, ("a floor 100 m wide", "at most 1000 module widths (80 m)")),
     Bad("slow-turns", ("plan", "t.yaml", "p.yaml", "--speed", "10", "--turn-rate", "0.01"),

@@ -48,6 +48,20 @@ def _count(value, default: int) -> int:
     return int(value["count"]) if isinstance(value, dict) else len(value)
 
 
+def _check_seed_ranges(data: dict, source) -> None:
+    """Refuse a ``seeds: {start, count}`` whose last seed passes the largest seed (the schema bounds each)."""
+    top = schemas.schema("experiment")["$defs"]["seed"]["maximum"]
+    blocks = [("seeds", data.get("seeds"))] + [(f"instances[{i}].seeds", inst.get("seeds"))
+                                               for i, inst in enumerate(data["instances"])]
+    for field, value in blocks:
+        if isinstance(value, dict):
+            start, count = int(value.get("start", 0)), int(value["count"])
+            if start + count - 1 > top:
+                raise source.locate(InputError(
+                    f"{count} seeds from {start} go past {top}, the last seed", field=f"{field}.count",
+                    expected=f"at most {top - start + 1} seeds from {start} (seeds are 0 to {top})"))
+
+
 def _check_run_count(data: dict, source) -> None:
     """Refuse, before expanding it, an experiment of more than :data:`MAX_RUNS` runs (naming the instance
     that goes past the limit)."""
@@ -92,6 +106,7 @@ def load_experiment(path: str) -> Experiment:
     data, source = parse_yaml(text, name)
     schemas.check(data, "experiment", source)
     check_values(data, source, field_path)
+    _check_seed_ranges(data, source)
     _check_run_count(data, source)
     try:
         check_kinematics(Kinematics(**{k: float(v) for k, v in (data.get("kinematics") or {}).items()}))

@@ -89,6 +89,8 @@ def _explain(err) -> tuple[str, str | None]:
         return f"{shown} has the wrong type", " or ".join(_TYPE_WORDS.get(t, t) for t in want)
     if v == "enum":
         return f"{shown} is not allowed", desc or "one of " + ", ".join(map(_shown, err.validator_value))
+    if v == "pattern":  # the description says what the pattern allows, in words
+        return f"{shown} is not allowed", desc or f"text matching {err.validator_value}"
     if v == "const":
         return f"{shown} is not allowed", _shown(err.validator_value)
     if v == "required":
