@@ -521,3 +521,36 @@ def test_a_results_row_without_its_instance_mode_or_success_is_one_line(tmp_path
     r = run(["plot", "r.csv", "--kind", "makespan", "-o", "out.png"], tmp_path)
     assert_error(r, "r.csv:2", column, "the value is empty")
     assert not (tmp_path / "out.png").exists()
+
+
+# --------------------------------------------------------------------------- fleet files (fuzz audit, part 2)
+
+
+def _fleet_text(plan_text: str, first: str = "{host: 127.0.0.1, port: 9}", extra: str = "") -> str:
+    """A fleet file of every module and helper of the plan, the first one's endpoint ``first`` (line 2)."""
+    doc = json.loads(plan_text)
+    ids = [m["id"] for m in doc["initial"]["modules"] + doc["initial"]["helpers"]]
+    lines = [f"  {ids[0]}: {first}\n"] + [f"  {m}: {{host: 127.0.0.1, port: 9}}\n" for m in ids[1:]]
+    return "modules:\n" + "".join(lines) + extra + "mocap: {host: 127.0.0.1, port: 9}\n"
+
+
+@pytest.mark.parametrize("case, first, extra, field, says", [
+    # a host name IDNA cannot encode (a label of 64 characters) was a traceback (UnicodeError)
+    ("idna", "{host: " + "a" * 64 + ".com, port: 9}", "", "host", ("cannot resolve", "label empty or too long")),
+    # these named the plan, not the fleet file
+    ("ipv6", "{host: '::1', port: 9}", "", "host", ("cannot resolve '::1'", "an IPv4 address")),
+    ("port-9.0", "{host: 127.0.0.1, port: 9.0}", "", "port", ("9.0 has the wrong type", "an integer")),
+    ("id-clash", "{host: 127.0.0.1, port: 9}", "  '0': {host: 127.0.0.1, port: 9}\n", None,
+     ("module id '0' clashes with module id 0",)),
+])
+def test_a_bad_fleet_file_is_one_line_naming_it(jobs, tmp_path, case, first, extra, field, says):
+    plan = _plan_text(jobs["plan"])
+    assert json.loads(plan)["initial"]["modules"][0]["id"] == 0
+    _write(tmp_path, {"plan.json": plan, "f.yaml": _fleet_text(plan, first, extra)})
+    r = run(["execute", "plan.json", "--fleet", "f.yaml", "--log", "run.mcap", "-o", "out.json"], tmp_path)
+    if field is None:
+        assert_error(r, "f.yaml:9", "modules.0", *says)
+    else:
+        assert_error(r, "f.yaml:2", f"modules.0.{field}", *says)
+    assert_no_output_file(tmp_path)
+    assert not (tmp_path / "run.mcap").exists(), "refused before the log is opened"

@@ -211,14 +211,31 @@ _SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assi
 
 def load_fleet(path: str) -> tuple[dict, Source]:
     """Parse and schema-check a fleet YAML file (``modules: {id: {host, port}}``, ``mocap: {host, port}``); ids
-    as in a poses file (:func:`smores_cli.core.check_id`)."""
+    as in a poses file: integers or strings (:func:`smores_cli.core.check_id`), ``1`` and ``'1'`` the same id on
+    the wire; ports are integers (the schema lets ``9.0`` through)."""
     data, source = _load_yaml_file(path, "fleet")
-    for m in data["modules"]:
+    names = {}
+    for m, where in data["modules"].items():
+        field = f"modules.{m}"
         try:
-            check_id(m, f"modules.{m}", "fleet")
+            if isinstance(m, bool) or not isinstance(m, (int, str)):
+                raise InputError(f"{m!r} is not a module id", field=field, expected="an integer or a string")
+            check_id(m, field, "fleet")
+            if str(m) in names:
+                raise InputError(f"module id {m!r} clashes with module id {names[str(m)]!r}", field=field,
+                                 expected="distinct ids (1 and '1' count as the same)")
+            names[str(m)] = m
         except InputError as err:
             raise source.locate(err) from None
+        _integer_port(where, f"{field}.port", source)
+    _integer_port(data["mocap"], "mocap.port", source)
     return data, source
+
+
+def _integer_port(endpoint: dict, field: str, source: Source) -> None:
+    port = endpoint["port"]
+    if not isinstance(port, int):  # 9.0: an integer to JSON Schema, not to a socket
+        raise source.locate(InputError(f"{port!r} has the wrong type", field=field, expected="an integer"))
 
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:

@@ -54,7 +54,7 @@ def process_started() -> float | None:
 
 def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None = None, log_path=None,
                      max_time: float | None = None, progress=None, fleet_file: str | None = None,
-                     started: float | None = None) -> dict:
+                     started: float | None = None, fleet_source=None) -> dict:
     """Run ``plan`` on the fleet of ``fleet_doc``; return its ``smores.report/1`` document (``world: "udp"``).
 
     ``plan``, ``plan_doc``, ``max_time`` (wall seconds), ``log_path`` and
@@ -68,6 +68,9 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         Shared key: every datagram is signed (HMAC-SHA256) and unsigned ones are refused.
     fleet_file : str, optional
         The fleet file's name, for error messages.
+    fleet_source : smores_cli.io.Source, optional
+        Where the fleet document came from (:func:`smores_cli.io.load_fleet`): its errors (a host that does
+        not resolve) name the file and the field's line; else ``fleet_file``.
     started : float, optional
         ``time.monotonic()`` when the command began: the fleet must be up :data:`START_TIMEOUT` after it.
         Default: when this process started if that is less than :data:`START_TIMEOUT` ago (a command-line
@@ -76,7 +79,8 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
     Raises
     ------
     InputError
-        If the fleet lacks a module or helper of the plan.
+        If the fleet lacks a module or helper of the plan, or its document is malformed or names a host that
+        does not resolve (naming the fleet file).
     ExecutionError
         If the fleet does not come up (modules silent, no poses), logged first.
     """
@@ -96,7 +100,10 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         if started is None or time.monotonic() - started >= START_TIMEOUT:
             started = time.monotonic()
     phase = read_deploy_phase(plan_doc)
-    fleet = UdpFleet(fleet_doc, key=key, module_width=width, start_timeout=START_TIMEOUT, start_since=started)
+    try:
+        fleet = UdpFleet(fleet_doc, key=key, module_width=width, start_timeout=START_TIMEOUT, start_since=started)
+    except InputError as err:  # the fleet document's fault, not the plan's
+        raise (fleet_source.locate(err) if fleet_source is not None else err.located(file=fleet_file)) from None
 
     def deploy(log, t0):  # the deploy phase through the fleet: DOF position commands (fleet_deploy)
         fields = deploy_report_fields(deploy_on_fleet(fleet, phase.trajectories, phase.duration, phase.working,

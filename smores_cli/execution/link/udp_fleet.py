@@ -157,7 +157,7 @@ def _where(doc, path: str):
 def _resolve(host: str, port: int, path: str):
     try:
         return socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
-    except (OSError, IndexError) as exc:
+    except (OSError, IndexError, ValueError) as exc:  # ValueError: UnicodeError of a name IDNA cannot encode
         raise InputError(f"cannot resolve {host!r}: {exc}", field=f"{path}.host",
                          expected="an IPv4 address or host name") from None
 
