@@ -23,6 +23,7 @@ import math
 import os
 import re
 import signal
+import socket
 import subprocess
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -186,6 +187,21 @@ EMULATOR_AND_PLOTS = [
     Bad("nan-heading-emulate", ("emulate", "p.yaml", "--fleet-out", "out.json"),
         {"p.yaml": _poses_with("theta: 0.0}\n  b", "theta: .nan}\n  b")}, "p.yaml:2", "modules.a.theta",
         ("nan is not a finite number",), output=False),
+    Bad("emulate-base-port-past-65535", ("emulate", "p.yaml", "--fleet-out", "out.json", "--base-port", "65535"),
+        {"p.yaml": POSES}, "--base-port", None, ("need ports up to 65537", "at most 65533 for 2 modules"),
+        output=False),  # was a traceback (OverflowError of bind)
+    Bad("emulate-loss-nan", ("emulate", "p.yaml", "--fleet-out", "out.json", "--loss", "nan"), {"p.yaml": POSES},
+        "--loss", None, ("nan is not a finite number",), output=False),  # click's range let it through: a traceback
+    Bad("emulate-latency-inf", ("emulate", "p.yaml", "--fleet-out", "out.json", "--latency", "inf"),
+        {"p.yaml": POSES}, "--latency", None, ("inf is not a finite number",), output=False),  # no datagram arrived
+    Bad("emulate-no-modules", ("emulate", "p.yaml", "--fleet-out", "out.json"), {"p.yaml": "modules: {}\n"},
+        "p.yaml:1", "modules", ("a mapping has 0 entries", "at least 1"), output=False),  # a traceback (IndexError)
+    Bad("emulate-unwritable-fleet-file", ("emulate", "p.yaml", "--fleet-out", "p.yaml/out.json"), {"p.yaml": POSES},
+        "p.yaml/out.json", "--fleet-out", ("cannot write",), output=False),  # a traceback, modules up, no file
+    Bad("simulate-pose-noise-nan", ("simulate", "plan.json", "--pose-noise", "nan"), {}, "--pose-noise", None,
+        ("nan is not a finite number",)),  # a traceback (the report's JSON) after the whole run
+    Bad("execute-max-time-nan", ("execute", "plan.json", "--fleet", "f.yaml", "--max-time", "nan"), {},
+        "--max-time", None, ("nan is not a finite number",)),  # a run that never times out
     Bad("csv-1e400", ("plot", "sub/r.csv", "--kind", "makespan", "-o", "out.png"), {}, "sub/r.csv:2", "makespan",
         ("inf is not a finite number",), output=False),
     Bad("csv-no-rows-names-its-path", ("plot", "sub/mine.csv", "-o", "out.png"), {}, "sub/mine.csv", None,
@@ -554,3 +570,51 @@ def test_a_bad_fleet_file_is_one_line_naming_it(jobs, tmp_path, case, first, ext
         assert_error(r, "f.yaml:2", f"modules.0.{field}", *says)
     assert_no_output_file(tmp_path)
     assert not (tmp_path / "run.mcap").exists(), "refused before the log is opened"
+
+
+@pytest.mark.parametrize("command", [("emulate", "p.yaml", "--fleet-out", "fleet.yaml"), ("simulate", "plan.json")])
+def test_a_negative_seed_is_refused_by_its_range(tmp_path, command):
+    """numpy refuses a negative seed: ``--seed -1`` was a traceback once the run began."""
+    r = run([*command, "--seed", "-1"], _write(tmp_path, {"p.yaml": POSES}))
+    assert r.rc == 2 and "Traceback" not in r.err, r.err
+    assert "Invalid value for '--seed': -1 is not in the range 0<=x<=4294967295" in r.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml"]
+
+
+def test_emulate_serves_more_modules_than_select_can_watch(tmp_path):
+    """1100 modules, one socket each: ``select()`` refuses descriptors past 1023, and the emulator stopped at once
+    after writing its fleet file; the last module must answer a Wheel command."""
+    from smores_cli.execution.link import protocol
+
+    n = 1100
+    _write(tmp_path, {"p.yaml": "modules:\n" + "".join(f"  m{i}: {{x: {0.2 * (i % 50):.1f}, y: {0.2 * (i // 50):.1f}, "
+                                                        "theta: 0}\n" for i in range(n))})
+    proc = subprocess.Popen([str(SMORES), "emulate", "p.yaml", "--fleet-out", "fleet.yaml"], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default in the child
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        deadline = time.monotonic() + HANG_GUARD
+        while not (tmp_path / "fleet.yaml").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (tmp_path / "fleet.yaml").exists(), proc.communicate(timeout=10)
+        last = max(yaml.safe_load((tmp_path / "fleet.yaml").read_text())["modules"].items(),
+                   key=lambda kv: kv[1]["port"])
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.2)
+        answered = False
+        for seq in range(1, 51):  # 10 s at most
+            sock.sendto(protocol.encode(str(last[0]), seq, protocol.Wheel(0.0, 0.0)), ("127.0.0.1", last[1]["port"]))
+            try:
+                reply = protocol.decode(sock.recvfrom(65535)[0])
+            except TimeoutError:
+                continue
+            answered = isinstance(reply.body, protocol.State) and reply.module == str(last[0])
+            if answered:
+                break
+        assert answered and proc.poll() is None, "the last module did not answer"
+    finally:
+        sock.close()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=HANG_GUARD)
+    assert proc.returncode == 0 and "Traceback" not in err.decode(), err.decode()

@@ -86,7 +86,7 @@ import heapq
 import itertools
 import json
 import math
-import select
+import selectors
 import signal
 import socket
 import sys
@@ -98,7 +98,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from smores_cli.core import Dof, ExecutionError, Face, id_key
+from smores_cli.core import Dof, ExecutionError, Face, InputError, id_key
 from smores_cli.io import write_text
 
 from ..fleet import WHEEL_BASE, WHEEL_RADIUS
@@ -233,9 +233,13 @@ class Emulator:
         """
         if self._thread is not None:
             return self._doc
+        n = len(self._ids)
+        if self.base_port and self.base_port + n > 65535:  # module i on base + i, the motion capture on base + n
+            raise InputError(f"{n} modules and the motion capture from port {self.base_port} need ports up to "
+                             f"{self.base_port + n}", field="--base-port",
+                             expected=f"at most {65535 - n} for {n} modules, or 0 (any free ports)")
         socks = []
         try:
-            n = len(self._ids)
             for i, m in enumerate(self._ids):
                 sock = self._socket(0 if self.base_port == 0 else self.base_port + i)
                 socks.append(sock)
@@ -339,7 +343,12 @@ class Emulator:
 
     # -- the serving thread ---------------------------------------------------------------------------------
     def _socket(self, port: int) -> socket.socket:
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as exc:  # e.g. too many open files: one socket per module
+            raise ExecutionError(f"cannot open a UDP socket ({len(self._modules) + 1} so far): "
+                                 f"{exc.strerror or exc}", expected="fewer modules, or a higher open-file limit "
+                                 "(ulimit -n)") from None
         try:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _RCVBUF)
             s.bind((self.bind, port))
@@ -354,16 +363,17 @@ class Emulator:
         return out + ([self._mocap_sock] if self._mocap_sock is not None else [])
 
     def _run(self):
+        selector = selectors.DefaultSelector()  # epoll where there is one: select() stops at descriptor 1023
         try:
-            socks = self._sockets()
+            for sock in self._sockets():
+                selector.register(sock, selectors.EVENT_READ)
             while not self._stop.is_set():
                 now = wallclock.monotonic()
                 wake = self._t0 + (self._ticks + 1) * self.period
                 if self._queue:
                     wake = min(wake, self._queue[0][0])
-                readable, _, _ = select.select(socks, [], [], max(0.0, min(wake - now, 0.05)))
-                for sock in readable:
-                    self._read(sock)
+                for key, _ in selector.select(max(0.0, min(wake - now, 0.05))):
+                    self._read(key.fileobj)
                 with self._lock:
                     self._flush(wallclock.monotonic())
                     now = wallclock.monotonic()
@@ -373,6 +383,8 @@ class Emulator:
         except Exception as exc:  # noqa: BLE001  # pragma: no cover - a bug, not a datagram: report it and stop serving
             self.error = exc
             print(f"smores emulate: the emulator stopped: {type(exc).__name__}: {exc}", file=sys.stderr)
+        finally:
+            selector.close()
 
     def _read(self, sock):
         for _ in range(_BURST):
@@ -589,8 +601,9 @@ def serve(poses: dict, helpers=(), *, fleet_out, state_out=None, stop_event: thr
     try:
         doc = emulator.start()
         try:
-            fleet_text = yaml.safe_dump(doc, sort_keys=False)
-            write_text(fleet_text, str(fleet_out))
+            text = yaml.safe_dump(doc, sort_keys=False)
+            _write(text, fleet_out, "--fleet-out")
+            fleet_text = text
             ports = sorted(v["port"] for v in doc["modules"].values())
             print(f"smores emulate: {len(ports)} modules on {emulator.bind} ports {ports[0]}-{ports[-1]}, "
                   f"motion capture on port {doc['mocap']['port']}; fleet document in {fleet_out}; "
@@ -605,5 +618,14 @@ def serve(poses: dict, helpers=(), *, fleet_out, state_out=None, stop_event: thr
         for sig, handler in saved.items():
             signal.signal(sig, handler)
     if state_out is not None:
-        write_text(json.dumps(state, indent=2) + "\n", str(state_out))
+        _write(json.dumps(state, indent=2) + "\n", state_out, "--state-out")
     return state
+
+
+def _write(text: str, path, option: str) -> None:
+    """Write ``text`` to ``path`` atomically; a path that cannot be written is an :class:`InputError` naming it."""
+    try:
+        write_text(text, str(path))
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror or exc}", file=str(path), field=option,
+                         expected="a writable file path") from None
