@@ -38,6 +38,7 @@ from smores_cli.core import (
     Poses,
     Topology,
     best_mapping,
+    check_poses,
     compose,
     connection_key,
     frame_onto,
@@ -112,7 +113,9 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     Raises
     ------
     InputError
-        If either topology is invalid or their module counts differ.
+        If either topology is invalid or their module counts differ, if they pair more connections than
+        :data:`~smores_cli.core.mapping.MAX_PRODUCT_EDGES`, or (routed, or with helpers) if the floor breaks
+        :func:`~smores_cli.core.check_poses` (a helper id that is a module's, a floor wider than the limit).
     """
     u_i, u_g = validate(initial), validate(goal)
     kw = {} if exact_limit is None else {"exact_limit": exact_limit}
@@ -127,6 +130,8 @@ def reconfigure(initial: Topology, goal: Topology, anchor=None, helpers: Poses |
     cost = float(sum(np.hypot(*(targets[p][:2] - start[p][:2])) for p in ids))
     floor = Floor(modules=Poses(ids, np.array([start[p] for p in ids])),
                   helpers=helpers if helpers is not None else Poses((), np.zeros((0, 3))))
+    if routes or len(floor.helpers):  # the floor a plan's rule holds (ids, extent, spacing): it is routed, or driven
+        check_poses(floor, u_i.topology.module_width)
     assignment = Assignment(unfolding=u_g, floor=floor, root_module=root,
                             mapping={v: inverse[v] for v in u_g.topology.modules}, cost=cost,
                             targets=Poses(ids, np.array([targets[p] for p in ids])))

@@ -208,7 +208,24 @@ EMULATOR_AND_PLOTS = [
         ("nothing to plot",), output=False),
 ]
 
-BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS
+WALKER = EXAMPLES / "reconfigure-walker-to-arm"
+RECONFIGURE = ("reconfigure", WALKER / "initial.yaml", WALKER / "goal.yaml", "--poses", "p.yaml")
+CHAIN = "modules: [" + ", ".join(map(str, range(1500))) + "]\nconnections:\n" + "".join(
+    f"  - {{a: {i}, face_a: T, b: {i + 1}, face_b: B}}\n" for i in range(1499))
+"""1500 modules, each TOP on the next one's BOTTOM: with itself, (n - 1)^2 = 2,247,001 pairs of connections."""
+
+RECONFIGURATIONS = [  # the floor of smores reconfigure --poses was not held to smores plan's rule
+    Bad("reconfigure-helper-id-clash", RECONFIGURE, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\nhelpers:\n"
+                                                            "  '5': {x: 2, y: 0, theta: 0}\n"},
+        "p.yaml:4", "helpers.5", ("helper id '5' clashes with module id 5",)),
+    Bad("reconfigure-helper-far", RECONFIGURE, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\nhelpers:\n"
+                                                       "  H: {x: 900, y: 0, theta: 0}\n"},
+        "p.yaml:4", "helpers.H", ("the floor spans 900.2 m", "1000 module widths (80 m)")),
+    Bad("reconfigure-two-long-chains", ("reconfigure", "i.yaml", "g.yaml"), {"i.yaml": CHAIN, "g.yaml": CHAIN},
+        "i.yaml:2", "connections", ("2247001 pairs", "more than 2000000")),  # mapped in 2.5 GB; 10,000: 100 GB
+]
+
+BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS + RECONFIGURATIONS
 assert len({b.id for b in BAD}) == len(BAD)
 
 CSV_HEADER = ("run_id,instance,n,helpers,poses,seed,mode,run,pose_noise,heading_noise,success,groups,actions,"

@@ -74,6 +74,7 @@ from .model import Topology, sorted_ids
 __all__ = [
     "EXACT_LIMIT",
     "GREEDY_DAMPINGS",
+    "MAX_PRODUCT_EDGES",
     "Mapping",
     "best_mapping",
     "exact_mapping",
@@ -81,6 +82,13 @@ __all__ = [
     "greedy_mapping",
     "kept_connections",
 ]
+
+MAX_PRODUCT_EDGES = 2_000_000
+"""Edges the product graph of a reconfiguration may have: pairs of an initial and a goal connection with the same
+faces.  About (n - 1)^2 / 8 for random trees of n modules (125,000 at 1000), but (n - 1)^2 for two chains of
+TOP-BOTTOM connections; the mapping takes about 1 kB of memory an edge (a generated 2000-module snake with
+itself: 854,023 edges, 1.2 GB, 2.5 s), so two 10,000-module chains would need some 100 GB.  Two million (about
+2 GB, under 10 s) admits random trees of 4000 modules and two TOP-BOTTOM chains of 1415."""
 
 EXACT_LIMIT = 70
 """Largest module count :func:`best_mapping` solves exactly.
@@ -230,6 +238,13 @@ class _Product:
         init_by_key = {}
         for k, c in enumerate(initial.connections):
             init_by_key.setdefault((c.face_a, c.face_b, _orientation_key(c)), []).append((pos_i[c.a], pos_i[c.b], k))
+        edges = sum(len(rows) * len(goal_by_key.get(key, ())) for key, rows in init_by_key.items())
+        if edges > MAX_PRODUCT_EDGES:  # refused before anything of that size is allocated
+            raise InputError(f"the initial and goal topologies make {edges} pairs of an initial and a goal "
+                             f"connection with the same faces (the mapping's product graph), more than "
+                             f"{MAX_PRODUCT_EDGES}", field="connections", subject="topology",
+                             expected=f"at most {MAX_PRODUCT_EDGES} such pairs (docs/formats.md, Limits): fewer "
+                                      "modules, or faces more varied than one chain of TOP-BOTTOM connections")
         parts = []
         for key, rows in init_by_key.items():
             other = goal_by_key.get(key)
