@@ -153,6 +153,9 @@ SHAPES = [
     Bad("batch-seeds-past-2-32", ("batch", "e.yaml", "-o", "out"),  # ran, with seeds the schema refuses one by one
         {"e.yaml": "seeds: {start: 4294967295, count: 2}\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds.count",
         ("2 seeds from 4294967295 go past 4294967295", "at most 1 seeds"), output=False),
+    Bad("batch-a-million-jobs", ("batch", "e.yaml", "-o", "out", "-j", "1000000"),  # one process per run started
+        {"e.yaml": "seeds: {count: 3}\n" + EXPERIMENT_INSTANCE}, "--jobs", None,
+        ("1000000 worker processes", "at most 256"), output=False),
     Bad("generated-floor-too-wide", ("generate", "poses", "t.yaml", "--spread", "100", "--min-gap", "0", "--seed", "0"),
         {"t.yaml": PAIR}, "spread", None, ("a floor 100 m wide", "at most 1000 module widths (80 m)")),
     Bad("slow-turns", ("plan", "t.yaml", "p.yaml", "--speed", "10", "--turn-rate", "0.01"),

@@ -48,7 +48,11 @@ from smores_cli.io import dumps, write_text
 from .experiment import RunSpec
 from .results import COLUMNS, failed_row, results_csv, summary_markdown
 
-__all__ = ["BatchResult", "Interrupted", "lost_run", "one_line", "redo_commands", "run_batch", "run_log"]
+__all__ = ["MAX_JOBS", "BatchResult", "Interrupted", "lost_run", "one_line", "redo_commands", "run_batch", "run_log"]
+
+MAX_JOBS = 256
+"""Worker processes of the local pool (``--jobs`` without ``--scheduler``): each is a Python with numpy and scipy
+(about 100 MB), so ``-j 100000`` of a large experiment would start as many processes as it has runs."""
 
 _ROW = "row.json"
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -359,10 +363,14 @@ def run_batch(experiment, out_dir, *, jobs: int | None = None, scheduler: str | 
     Raises
     ------
     InputError
-        The results folder cannot be written, the scheduler cannot be reached.
+        The results folder cannot be written, the scheduler cannot be reached, ``jobs`` is more than
+        :data:`MAX_JOBS` local processes.
     Interrupted
         On Ctrl-C; the finished runs keep their folders, no ``results.csv`` is written.
     """
+    if scheduler is None and jobs is not None and jobs > MAX_JOBS:
+        raise InputError(f"{jobs} worker processes on this machine", field="--jobs",
+                         expected=f"at most {MAX_JOBS} (docs/formats.md, Limits), or --scheduler for a cluster")
     out = Path(out_dir)
     specs = list(experiment.runs)
     rows = {s.run_id: _finished(out, s, retry_failed) for s in specs}
