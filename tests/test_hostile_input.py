@@ -638,3 +638,57 @@ def test_emulate_serves_more_modules_than_select_can_watch(tmp_path):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=HANG_GUARD)
     assert proc.returncode == 0 and "Traceback" not in err.decode(), err.decode()
+
+
+# --------------------------------------------------------------------------- a reconfiguration's initial connections
+
+
+@pytest.fixture(scope="module")
+def reconfiguration(tmp_path_factory):
+    """The routed walker-to-arm reconfiguration plan (module 3 at the origin), as text."""
+    folder = _write(tmp_path_factory.mktemp("reconfiguration"), {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\n"})
+    made = run([*RECONFIGURE, "-o", "plan.json"], folder)
+    assert made.rc == 0, made.err
+    return (folder / "plan.json").read_text(encoding="utf-8")
+
+
+def _first_connection(**edit):
+    return lambda cs: cs[0].update(edit)
+
+
+INITIAL_CONNECTIONS = {  # id: (edit of initial_connections, [0] being 3 TOP - 1 BOTTOM; field, what the line says)
+    "off-the-floor": (_first_connection(a=99), "initial_connections[0].a", "99 is not a module of the floor"),
+    "id-of-another-type": (_first_connection(a="3"), "initial_connections[0].a", "'3' and 3 differ"),
+    "to-itself": (_first_connection(b=3), "initial_connections[0]", "module 3 is connected to itself"),
+    "faces-apart": (_first_connection(b=11), "initial_connections[0]",
+                    "do not put face TOP of 3 against face BOTTOM of 11"),
+    "a-face-twice": (lambda cs: cs.append(dict(cs[0])), "initial_connections[10].face_a",
+                     "face TOP of module 3 is in two initial connections (also initial_connections[0])"),
+}
+
+
+@pytest.mark.parametrize("command", ["simulate", "emulate"])
+@pytest.mark.parametrize("case", INITIAL_CONNECTIONS, ids=list(INITIAL_CONNECTIONS))
+def test_initial_connections_the_floor_cannot_hold_are_one_line(reconfiguration, tmp_path, case, command):
+    """PyBullet's world refused them with a traceback (KeyError, ValueError); the emulator started connected
+    modules that are not there, or apart."""
+    edit, field, says = INITIAL_CONNECTIONS[case]
+    doc = json.loads(reconfiguration)
+    assert doc["initial_connections"][0] == {"a": 3, "face_a": "TOP", "b": 1, "face_b": "BOTTOM"}
+    assert len(doc["initial_connections"]) == 10
+    edit(doc["initial_connections"])
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    args = (["simulate", "plan.json", "-o", "out.json"] if command == "simulate"
+            else ["emulate", "--plan", "plan.json", "--fleet-out", "out.json"])
+    r = run(args, tmp_path)
+    assert_error(r, "plan.json", field, says)
+    assert_no_output_file(tmp_path)
+
+
+def test_emulate_names_the_plan_of_a_bad_initial_connection(reconfiguration, tmp_path):
+    doc = json.loads(reconfiguration)
+    doc["initial_connections"][0]["face_a"] = "X"  # the line had no file
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    r = run(["emulate", "--plan", "plan.json", "--fleet-out", "out.json"], tmp_path)
+    assert_error(r, "plan.json", "initial_connections[0].face_a", "'X' is not a face")
+    assert_no_output_file(tmp_path)

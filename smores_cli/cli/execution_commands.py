@@ -124,7 +124,7 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
         doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
         plan = call_core(docs.read_plan, doc, sources={"topology": src})
         floor = plan.assignment.floor
-        connections, _ = docs.read_initial_connections(doc)
+        connections, _ = call_core(docs.read_initial_connections, doc, plan, sources={"topology": src})
         module_width = plan.assignment.unfolding.topology.module_width
     else:
         floor, src = load_poses(poses_file)

@@ -36,7 +36,7 @@ _NAMES = {
     **dict.fromkeys(["square_separation", "box_separation", "point_speed", "Segments", "lowest_separations", "RESOLUTION", "SLACK",
                      "tracks_clear"], "separation"),
     **dict.fromkeys(["validate", "check_structure", "check_floor", "check_poses", "check_id", "check_kinematics",
-                     "check_joints", "check_plan_inputs", "check_plan_references", "check_targets",
+                     "check_joints", "check_plan_inputs", "check_plan_references", "check_targets", "check_initial_connections",
                      "overlapping", "MAX_ID_BYTES", "MAX_FLOOR_EXTENT", "MAX_MANOEUVRE_STEPS"], "validation"),
     **dict.fromkeys(["find_root", "connector_counts", "rooted_tree"], "root_search"),
     **dict.fromkeys(["unfold"], "unfolding"),

@@ -34,7 +34,7 @@ from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
 __all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
-           "check_joints", "check_kinematics", "check_plan_inputs", "check_plan_references", "check_poses",
+           "check_initial_connections", "check_joints", "check_kinematics", "check_plan_inputs", "check_plan_references", "check_poses",
            "check_structure",
            "check_targets", "overlapping", "validate"]
 
@@ -421,6 +421,67 @@ def check_plan_references(plan: Plan, *, routed: bool = True) -> None:
         more = f" ({len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"{'helper' if missing[0] in helpers else 'module'} {missing[0]!r} has no route{more}",
                          field="routes", expected="a route for every module and helper of the floor")
+
+
+MATING_TOLERANCE = (0.004, 0.007, math.radians(10.0))
+"""How far two faces of an initial connection may lie from touching: along the normal (m), across it (m), and
+their normals from opposed (rad) -- the EP-Face's area of acceptance (Sec. 3), which the simulator holds them to."""
+
+
+def check_initial_connections(floor: Floor, w: float, initial, undock=()) -> None:
+    """Refuse a reconfiguration plan's ``initial_connections`` and ``undock`` that its floor cannot hold.
+
+    Each names two modules of the floor (ids keep their JSON type), two different ones; an initial
+    connection's two faces touch at the modules' start poses (within :data:`MATING_TOLERANCE`) and no face
+    is in two of them.
+
+    Parameters
+    ----------
+    floor : Floor
+        The plan's initial floor.
+    w : float
+        Module width, m.
+    initial, undock : sequence of (a, Face, b, Face)
+        As :func:`smores_cli.io.documents.read_initial_connections` returns them.
+
+    Raises
+    ------
+    InputError
+        Naming the field (``initial_connections[2].b``, ``undock[0]``).
+    """
+    modules = set(floor.modules.ids)
+    by_text = {str(m): m for m in modules}
+    used = {}
+    normal, parallel, angle = MATING_TOLERANCE
+    for name, rows, keys in (("initial_connections", initial, ("a", "face_a", "b", "face_b")),
+                             ("undock", undock, ("module", "face", "to", "to_face"))):
+        for i, (a, fa, b, fb) in enumerate(rows):
+            where = f"{name}[{i}]"
+            for m, key in ((a, keys[0]), (b, keys[2])):
+                if m not in modules:
+                    other = by_text.get(str(m))
+                    hint = f" ({m!r} and {other!r} differ)" if other is not None else ""
+                    raise InputError(f"{m!r} is not a module of the floor{hint}", field=f"{where}.{key}",
+                                     expected="a module of the plan's initial floor (ids keep their JSON type)")
+            if a == b:
+                raise InputError(f"module {a!r} is connected to itself", field=where, expected="two different modules")
+            if name == "undock":
+                continue
+            for m, f, key in ((a, fa, keys[1]), (b, fb, keys[3])):
+                if (m, f) in used:
+                    raise InputError(f"face {f.value} of module {m!r} is in two initial connections (also "
+                                     f"{used[(m, f)]})", field=f"{where}.{key}", expected="each face in one at most")
+                used[(m, f)] = where
+            (xa, ya, ta), (xb, yb, tb) = floor.modules.pose(a), floor.modules.pose(b)
+            ta, tb = ta + Face(fa).angle, tb + Face(fb).angle
+            nax, nay, nbx, nby = math.cos(ta), math.sin(ta), math.cos(tb), math.sin(tb)
+            dx, dy = (xb + nbx * w / 2) - (xa + nax * w / 2), (yb + nby * w / 2) - (ya + nay * w / 2)
+            gap, offset = dx * nax + dy * nay, abs(dx * nay - dy * nax)
+            if abs(gap) > normal or offset > parallel or nax * nbx + nay * nby > -math.cos(angle):
+                raise InputError(f"the start poses do not put face {Face(fa).value} of {a!r} against face "
+                                 f"{Face(fb).value} of {b!r} (gap {gap * 1000:.1f} mm, offset {offset * 1000:.1f} mm)",
+                                 field=where, expected=f"faces within {normal * 1000:g} mm along the normal, "
+                                 f"{parallel * 1000:g} mm across it and {math.degrees(angle):g} degrees of opposed")
 
 
 TARGET_TOLERANCE = 1e-6

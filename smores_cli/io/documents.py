@@ -38,6 +38,7 @@ from smores_cli.core import (
     Topology,
     Unfolding,
     check_id,
+    check_initial_connections,
     check_structure,
     unfold,
 )
@@ -228,15 +229,17 @@ def reconfiguration_document(r) -> dict:
     return doc
 
 
-def read_initial_connections(doc: dict) -> tuple:
+def read_initial_connections(doc: dict, plan=None) -> tuple:
     """``(initial, undock)`` of a reconfiguration plan document (empty for an assembly plan): connections
-    as ``(a, face_a, b, face_b)`` with :class:`Face` values.
+    as ``(a, face_a, b, face_b)`` with :class:`Face` values; with ``plan`` (the document's, :func:`read_plan`),
+    held to its floor (:func:`smores_cli.core.check_initial_connections`).
 
     Raises
     ------
     InputError
         Naming the field (``undock[0].face``) when ``initial_connections`` or ``undock`` is not a list of
-        connections: objects with two module ids and two faces (TOP, BOTTOM, LEFT, RIGHT).
+        connections: objects with two module ids and two faces (TOP, BOTTOM, LEFT, RIGHT); with ``plan``,
+        when one names a module off the floor, a module to itself, a face twice or faces apart.
     """
     def rows(name, a, fa, b, fb):
         items = doc.get(name, [])
@@ -256,8 +259,12 @@ def read_initial_connections(doc: dict) -> tuple:
                                      expected="TOP, BOTTOM, LEFT or RIGHT")
             out.append((c[a], Face(c[fa]), c[b], Face(c[fb])))
         return out
-    return (rows("initial_connections", "a", "face_a", "b", "face_b"),
-            rows("undock", "module", "face", "to", "to_face"))
+    initial, undock = (rows("initial_connections", "a", "face_a", "b", "face_b"),
+                       rows("undock", "module", "face", "to", "to_face"))
+    if plan is not None:
+        check_initial_connections(plan.assignment.floor, plan.assignment.unfolding.topology.module_width, initial,
+                                  undock)
+    return initial, undock
 
 
 _FACES = {f.value for f in Face}

@@ -94,7 +94,7 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
         raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
                          expected=f"every module and helper of the plan ({len(need)})")
     width = plan.assignment.unfolding.topology.module_width
-    initial, undock = read_initial_connections(plan_doc)  # a reconfiguration: the modules start connected
+    initial, undock = read_initial_connections(plan_doc, plan)  # a reconfiguration: the modules start connected
     if started is None:
         started = process_started()
         if started is None or time.monotonic() - started >= START_TIMEOUT:

@@ -52,7 +52,7 @@ def simulate(plan, plan_doc: dict, *, seed: int = 0, pose_noise: float = 0.0, he
     require_routes(plan)  # before anything is built or written
     phase = read_deploy_phase(plan_doc)
     a = plan.assignment
-    initial, undock = docs.read_initial_connections(plan_doc)  # a reconfiguration starts connected
+    initial, undock = docs.read_initial_connections(plan_doc, plan)  # a reconfiguration starts connected
     kw = {"helpers": a.floor.helpers.ids, "module_width": a.unfolding.topology.module_width, "connections": initial,
           "seed": seed, "pose_noise": pose_noise, "heading_noise": heading_noise}
     if engine == "ideal":
