@@ -592,13 +592,32 @@ def test_a_bad_fleet_file_is_one_line_naming_it(jobs, tmp_path, case, first, ext
     assert not (tmp_path / "run.mcap").exists(), "refused before the log is opened"
 
 
-@pytest.mark.parametrize("command", [("emulate", "p.yaml", "--fleet-out", "fleet.yaml"), ("simulate", "plan.json")])
-def test_a_negative_seed_is_refused_by_its_range(tmp_path, command):
-    """numpy refuses a negative seed: ``--seed -1`` was a traceback once the run began."""
-    r = run([*command, "--seed", "-1"], _write(tmp_path, {"p.yaml": POSES}))
+@pytest.mark.parametrize("command, option, value, says", [
+    # numpy refuses a negative seed: a traceback once the run began
+    (("emulate", "p.yaml", "--fleet-out", "fleet.yaml"), "--seed", "-1", "-1 is not in the range 0<=x<=4294967295"),
+    (("simulate", "plan.json"), "--seed", "-1", "-1 is not in the range 0<=x<=4294967295"),
+    # motion-capture noise of 1e308 m overflowed (RuntimeWarnings on stderr); an experiment's is at most 1
+    (("simulate", "plan.json"), "--pose-noise", "1e308", "1e+308 is not in the range 0<=x<=1"),
+    (("simulate", "plan.json"), "--heading-noise", "1e308", "1e+308 is not in the range 0<=x<=1"),
+    (("execute", "plan.json", "--fleet", "f.yaml"), "--max-time", "1e308", "1e+308 is not in the range 0<x<=86400"),
+])
+def test_an_option_out_of_its_range_is_refused_by_click(tmp_path, command, option, value, says):
+    r = run([*command, option, value], _write(tmp_path, {"p.yaml": POSES}))
     assert r.rc == 2 and "Traceback" not in r.err, r.err
-    assert "Invalid value for '--seed': -1 is not in the range 0<=x<=4294967295" in r.err
+    assert f"Invalid value for '{option}': {says}" in r.err, r.err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml"]
+
+
+@pytest.mark.parametrize("address, says", [
+    ("garbage", "missing port number"),  # a traceback of Client.__del__ after the line, 20 s later
+    ("tcp://127.0.0.1:99999", "port 99999 is not in 1..65535"),
+])
+def test_a_scheduler_address_that_is_no_address_is_one_line(tmp_path, address, says):
+    pytest.importorskip("distributed")
+    _write(tmp_path, {"e.yaml": EXPERIMENT_INSTANCE})
+    r = run(["batch", "e.yaml", "-o", "out", "--scheduler", address], tmp_path)
+    assert_error(r, "--scheduler", None, f"{address!r} is not a scheduler address", says)
+    assert not (tmp_path / "out").exists()
 
 
 def test_emulate_serves_more_modules_than_select_can_watch(tmp_path):

@@ -24,6 +24,9 @@ SEED = schema_range("experiment", "$defs", "seed")
 """A seed option: 0 to 2^32 - 1, as an experiment's seeds (numpy refuses a negative one)."""
 MAX_TIME = schema_range("experiment", "properties", "max_time")
 """``--max-time``: greater than 0 and at most a day (86,400 s), as an experiment's ``max_time``."""
+POSE_NOISE, HEADING_NOISE = (schema_range("experiment", "properties", "noise", "items", "properties", k)
+                             for k in ("pose", "heading"))
+"""``--pose-noise`` (m) and ``--heading-noise`` (rad): 0 to 1, as an experiment's noise levels."""
 
 
 def _finite(ctx, param, value):
@@ -49,10 +52,10 @@ def _key(key_file, read_key):
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the motion-capture noise.")
-@click.option("--pose-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, callback=_finite,
-              help="Motion-capture position noise (standard deviation), m.")
-@click.option("--heading-noise", type=click.FloatRange(min=0), default=0.0, show_default=True, callback=_finite,
-              help="Motion-capture heading noise (standard deviation), rad.")
+@click.option("--pose-noise", type=POSE_NOISE, default=0.0, show_default=True, callback=_finite,
+              help="Motion-capture position noise (standard deviation), m, at most 1.")
+@click.option("--heading-noise", type=HEADING_NOISE, default=0.0, show_default=True, callback=_finite,
+              help="Motion-capture heading noise (standard deviation), rad, at most 1.")
 @click.option("--max-time", type=MAX_TIME, default=None, callback=_finite,
               help="Simulated seconds before the run stops as failed, at most a day [default: 3 x the planned "
                    "makespan + 120].")

@@ -230,15 +230,24 @@ def _connect(address: str):
     """A Dask client of the scheduler at ``address``."""
     try:
         from distributed import Client
+        from distributed.comm import get_address_host_port
     except ImportError:
         raise InputError("--scheduler needs dask.distributed, which is not installed", field="--scheduler",
                          expected="pip install 'smores[cluster]'") from None
+    expected = "the address of a running dask scheduler, tcp://host:port"
+    try:  # before a Client: one that fails on the address waits 20 s at exit to close, printing a traceback
+        _, port = get_address_host_port(address)
+    except ValueError as exc:
+        raise InputError(f"{address!r} is not a scheduler address: {one_line(exc)}", field="--scheduler",
+                         expected=expected) from None
+    if not 1 <= port <= 65535:
+        raise InputError(f"{address!r} is not a scheduler address: port {port} is not in 1..65535",
+                         field="--scheduler", expected=expected)
     try:
         return Client(address, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {one_line(exc)}",
-                         field="--scheduler", expected="the address of a running dask scheduler, "
-                                                       "tcp://host:port") from None
+                         field="--scheduler", expected=expected) from None
 
 
 def _dask(specs, client, fn, limit: int | None):
