@@ -10,6 +10,8 @@ is never produced; so are deploy phases (:func:`deploy`, by
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from smores_cli.core import (
@@ -17,6 +19,7 @@ from smores_cli.core import (
     SMORES_EP,
     Assignment,
     Floor,
+    InputError,
     Kinematics,
     Plan,
     PlanningError,
@@ -151,6 +154,9 @@ def deploy(unfolding: Unfolding, joint_speed: float = JOINT_SPEED, model=SMORES_
     """
     from smores_cli.verify import check_deployment
 
+    if not (math.isfinite(joint_speed) and joint_speed > 0):  # NaN passes every range, a command line's too
+        raise InputError(f"{joint_speed} is not a positive finite number", field="joint-speed",
+                         expected="a joint speed in rad/s")
     field = f"{within}.joints" if within else "joints"
     if not unfolding.topology.joints:
         raise PlanningError("the topology has no working pose to deploy to", field=field, subject="topology",

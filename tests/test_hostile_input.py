@@ -205,6 +205,12 @@ EMULATOR_AND_PLOTS = [
         ("nan is not a finite number",)),  # a traceback (the report's JSON) after the whole run
     Bad("execute-max-time-nan", ("execute", "plan.json", "--fleet", "f.yaml", "--max-time", "nan"), {},
         "--max-time", None, ("nan is not a finite number",)),  # a run that never times out
+    Bad("plan-speed-nan", ("plan", "t.yaml", "p.yaml", "--speed", "nan"), {"t.yaml": PAIR, "p.yaml": POSES},
+        "speed", None, ("nan is not a finite number",)),  # click's range let it through: a traceback in routing
+    Bad("deploy-joint-speed-nan", ("deploy", "plan.json", "--joint-speed", "nan"), {}, "--joint-speed", None,
+        ("nan is not a finite number",)),  # a traceback in the deploy planner
+    Bad("check-clearance-nan", ("check", "plan.json", "--clearance", "nan"), {}, "clearance", None,
+        ("nan is not a finite number",)),  # every clearance held: the check vouched for any plan
     Bad("csv-1e400", ("plot", "sub/r.csv", "--kind", "makespan", "-o", "out.png"), {}, "sub/r.csv:2", "makespan",
         ("inf is not a finite number",), output=False),
     Bad("csv-no-rows-names-its-path", ("plot", "sub/mine.csv", "-o", "out.png"), {}, "sub/mine.csv", None,
@@ -268,6 +274,7 @@ DERIVED = {
     "json-1e400-unchecked-field": lambda folder, plan: _write(folder, {"plan.json": re.sub(
         r'"assignment_cost": [^,\n]+', '"assignment_cost": 1e400', _plan_text(plan), count=1)}),
     "bomb-execute-fleet": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
+    "check-clearance-nan": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-fleet-id": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-plan-id": lambda folder, plan: _write(folder, {"long.json": _renamed_module(_plan_text(plan))}),
     "json-duplicate-key": lambda folder, plan: _write(folder, {"dup.json": _plan_text(plan).replace(
@@ -331,6 +338,17 @@ def test_a_device_or_pipe_in_an_experiment_fails_its_runs_not_the_machine(tmp_pa
     assert r.rc == 0 and "Traceback" not in r.err, r.err
     [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
     assert row["success"] == "false" and path in row["message"] and "not a regular file" in row["message"]
+
+
+def test_a_symbolic_link_loop_in_an_experiment_fails_its_run_not_the_batch(tmp_path):
+    """Naming the run's folder resolved the link: a traceback (RuntimeError: Symlink loop)."""
+    _write(tmp_path, {"e.yaml": "routes: false\ninstances:\n  - {name: a, topology: loop.yaml, poses: p.yaml}\n",
+                      "p.yaml": POSES})
+    os.symlink("loop.yaml", tmp_path / "loop.yaml")
+    r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
+    assert r.rc == 0 and "Traceback" not in r.err, r.err
+    [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
+    assert row["success"] == "false" and "loop.yaml: cannot read" in row["message"], row
 
 
 def test_a_failing_batch_leaves_whole_run_folders_and_no_stale_table(tmp_path):

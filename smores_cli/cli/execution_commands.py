@@ -8,7 +8,6 @@ worlds and the plots it uses (scipy, PyBullet, matplotlib) when it runs.
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import click
 from smores_cli.core import ExecutionError, InputError, SmoresError
 
 from .common import MODULE_WIDTH, Progress, call_core, emit, input_path, output_option, schema_range
+from .options import finite
 
 __all__ = ["emulate", "execute", "plot", "simulate"]
 
@@ -27,14 +27,6 @@ MAX_TIME = schema_range("experiment", "properties", "max_time")
 POSE_NOISE, HEADING_NOISE = (schema_range("experiment", "properties", "noise", "items", "properties", k)
                              for k in ("pose", "heading"))
 """``--pose-noise`` (m) and ``--heading-noise`` (rad): 0 to 1, as an experiment's noise levels."""
-
-
-def _finite(ctx, param, value):
-    """Refuse NaN (which click's number ranges let through: every comparison with it is false) and infinities."""
-    if value is not None and not math.isfinite(value):
-        raise InputError(f"{value} is not a finite number", field=max(param.opts, key=len),
-                         expected="a finite number")
-    return value
 
 
 def _key(key_file, read_key):
@@ -52,11 +44,11 @@ def _key(key_file, read_key):
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the motion-capture noise.")
-@click.option("--pose-noise", type=POSE_NOISE, default=0.0, show_default=True, callback=_finite,
+@click.option("--pose-noise", type=POSE_NOISE, default=0.0, show_default=True, callback=finite,
               help="Motion-capture position noise (standard deviation), m, at most 1.")
-@click.option("--heading-noise", type=HEADING_NOISE, default=0.0, show_default=True, callback=_finite,
+@click.option("--heading-noise", type=HEADING_NOISE, default=0.0, show_default=True, callback=finite,
               help="Motion-capture heading noise (standard deviation), rad, at most 1.")
-@click.option("--max-time", type=MAX_TIME, default=None, callback=_finite,
+@click.option("--max-time", type=MAX_TIME, default=None, callback=finite,
               help="Simulated seconds before the run stops as failed, at most a day [default: 3 x the planned "
                    "makespan + 120].")
 @click.option("--gui", is_flag=True, help="Open PyBullet's viewer (needs a display).")
@@ -95,16 +87,16 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 @click.option("--bind", default="127.0.0.1", show_default=True, help="Address the virtual modules listen on.")
 @click.option("--base-port", type=click.IntRange(0, 65535), default=0, show_default=True,
               help="Module i (in id order) on N + i, the motion capture on N + the count; 0: any free ports.")
-@click.option("--loss", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True, callback=_finite,
+@click.option("--loss", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True, callback=finite,
               help="Probability that a datagram in or out is lost.")
-@click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True, callback=_finite,
+@click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True, callback=finite,
               help="Delay of every datagram in or out, s.")
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the packet loss.")
 @click.option("--state-out", type=click.Path(dir_okay=False, writable=True), default=None,
               help="On SIGINT/SIGTERM, write the final poses and connections here (JSON).")
 @click.option("--key-file", type=input_path, default=None,
               help="Shared key: refuse commands that are not signed with it (HMAC-SHA256).")
-@click.option("--module-width", type=MODULE_WIDTH, default=0.08, show_default=True, callback=_finite,
+@click.option("--module-width", type=MODULE_WIDTH, default=0.08, show_default=True, callback=finite,
               help="Module width w, m (with --plan: the plan's).")
 def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, seed, state_out, key_file,
             module_width):
@@ -145,7 +137,7 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--key-file", type=input_path, default=None, help="Shared key: sign every datagram with it.")
-@click.option("--max-time", type=MAX_TIME, default=None, callback=_finite,
+@click.option("--max-time", type=MAX_TIME, default=None, callback=finite,
               help="Seconds before the run stops as failed, at most a day [default: 3 x the planned makespan "
                    "+ 120].")
 @output_option

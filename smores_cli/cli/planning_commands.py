@@ -30,6 +30,7 @@ from .common import (
     spanning_option,
     warn_dropped,
 )
+from .options import finite
 
 __all__ = ["assign", "check", "deploy", "plan", "reconfigure", "root", "route", "sequence", "summary", "unfold",
            "validate"]
@@ -206,7 +207,8 @@ _CHECK_HINTS = {"speed": ("limit", "; other modules' limit: --max-speed"),
 
 
 _JOINT_SPEED = click.option("--joint-speed", type=click.FloatRange(0.01, 10.0), default=JOINT_SPEED,
-                            show_default=True, help="Fastest any joint turns in the deploy phase, rad/s.")
+                            show_default=True, callback=finite,
+                            help="Fastest any joint turns in the deploy phase, rad/s.")
 
 
 @click.command()

@@ -297,8 +297,13 @@ def check_kinematics(kin: Kinematics) -> None:
     Raises
     ------
     InputError
-        ``field`` the name of the limit at fault (``turn_rate``, ``dock_time``, ``approach_speed``).
+        ``field`` the name of the limit at fault (``turn_rate``, ``dock_time``, ``approach_speed``), or of
+        one that is not a finite number (NaN passes every range, and a command-line range lets it through).
     """
+    for name in ("speed", "turn_rate", "approach_speed", "dock_time", "cell", "clearance"):
+        value = getattr(kin, name)
+        if not math.isfinite(value):
+            raise InputError(f"{value} is not a finite number", field=name, expected="a finite number")
     step = kin.cell / kin.speed
     takes = {"turn_rate": (math.pi / 2) / kin.turn_rate / step, "dock_time": kin.dock_time / step,
              "approach_speed": kin.speed / kin.approach_speed}

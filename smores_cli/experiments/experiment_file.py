@@ -32,13 +32,21 @@ def _display(path: Path) -> str:
     return rel if not rel.startswith("..") else str(path)
 
 
+def _folder(path: Path) -> str:
+    """The name of the folder ``path`` is in, symbolic links followed where they lead somewhere."""
+    try:
+        return path.resolve().parent.name
+    except (OSError, RuntimeError, ValueError):  # RuntimeError: a symbolic link loop (Python < 3.13)
+        return Path(os.path.abspath(path)).parent.name
+
+
 def _read(path: Path) -> Text:
     name = _display(path)
     try:
         text, _ = read_text(str(path), pipes=False)
     except SmoresError as err:
-        return Text(name=name, text=None, error=err.one_line(), folder=path.resolve().parent.name)
-    return Text(name=name, text=text, folder=path.resolve().parent.name)
+        return Text(name=name, text=None, error=err.one_line(), folder=_folder(path))
+    return Text(name=name, text=text, folder=_folder(path))
 
 
 def _count(value, default: int) -> int:

@@ -87,6 +87,7 @@ from smores_cli.core import (
     SCHEDULES,
     SLACK,
     SMORES_EP,
+    InputError,
     Kinematics,
     Plan,
     compose,
@@ -205,12 +206,23 @@ def check_plan(plan: Plan, tolerance: float = 1e-6, clearance: float | None = No
         SMORES-EP's); the plan's own ``module_width`` and ``kinematics`` are
         not trusted.
 
+    Raises
+    ------
+    InputError
+        ``clearance`` or a limit is not a finite number (field ``clearance``, ``module-width``, ``max-speed``,
+        ``max-turn-rate``: ``smores check``'s options).
+
     Returns
     -------
     tuple of Violation
         Every violation found, ordered by kind as in :data:`KINDS` and, within
         a kind, by time (untimed ones first); empty if the plan is valid.
     """
+    limits = Limits() if limits is None else limits
+    for name, value in (("clearance", clearance), ("module-width", limits.module_width),
+                        ("max-speed", limits.speed), ("max-turn-rate", limits.turn_rate)):
+        if value is not None and not math.isfinite(value):  # NaN passes every comparison: nothing would fail
+            raise InputError(f"{value} is not a finite number", field=name, expected="a finite number")
     if plan.choreography is None:
         return (Violation("route", "the plan has no routes", (), None),)
     ctx = _Context(plan, float(tolerance), CLEARANCE if clearance is None else float(clearance),
