@@ -49,9 +49,28 @@ EXPERIMENT_INSTANCE = "instances:\n  - {name: a, topology: t.yaml, poses: p.yaml
 
 
 def run(args, folder: Path, stdin: str | None = None) -> Result:
-    p = subprocess.run([str(SMORES), *map(str, args)], check=False, cwd=folder, capture_output=True, env=ENV,
+    args = [str(a) for a in args]
+    if args[0] == "emulate":
+        return _emulate(args, folder)
+    p = subprocess.run([str(SMORES), *args], check=False, cwd=folder, capture_output=True, env=ENV,
                        input=None if stdin is None else stdin.encode(), timeout=HANG_GUARD)
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
+
+
+def _emulate(args: list, folder: Path) -> Result:
+    """``smores emulate ARGS``, which serves until interrupted: stopped at once should its fleet file appear
+    (the modules are up: the input was not refused), its exit code then replaced by ``"served"``."""
+    fleet = folder / args[args.index("--fleet-out") + 1]
+    proc = subprocess.Popen([str(SMORES), *args], cwd=folder, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default
+    deadline = time.monotonic() + HANG_GUARD
+    while proc.poll() is None and not fleet.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    served = proc.poll() is None
+    if served:
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=HANG_GUARD)
+    return Result("served" if served else proc.returncode, out, err.decode("utf-8"), folder)
 
 
 def _write(folder: Path, files: dict) -> Path:
