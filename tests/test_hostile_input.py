@@ -250,7 +250,7 @@ RECONFIGURATIONS = [  # the floor of smores reconfigure --poses was not held to 
                                                        "  H: {x: 900, y: 0, theta: 0}\n"},
         "p.yaml:4", "helpers.H", ("the floor spans 900.2 m", "1000 module widths (80 m)")),
     Bad("reconfigure-two-long-chains", ("reconfigure", "i.yaml", "g.yaml"), {"i.yaml": CHAIN, "g.yaml": CHAIN},
-        "i.yaml:2", "connections", ("2247001 pairs", "more than 2000000")),  # mapped in 2.5 GB; 10,000: 100 GB
+        "i.yaml:2", "connections", ("2247001 pairs", "more than 2000000")),  # mapped in 1 GB; 10,000: some 45 GB
 ]
 
 BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS + RECONFIGURATIONS

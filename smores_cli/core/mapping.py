@@ -86,9 +86,10 @@ __all__ = [
 MAX_PRODUCT_EDGES = 2_000_000
 """Edges the product graph of a reconfiguration may have: pairs of an initial and a goal connection with the same
 faces.  About (n - 1)^2 / 8 for random trees of n modules (125,000 at 1000), but (n - 1)^2 for two chains of
-TOP-BOTTOM connections; the mapping takes about 1 kB of memory an edge (a generated 2000-module snake with
-itself: 854,023 edges, 1.2 GB, 2.5 s), so two 10,000-module chains would need some 100 GB.  Two million (about
-2 GB, under 10 s) admits random trees of 4000 modules and two TOP-BOTTOM chains of 1415."""
+TOP-BOTTOM connections; the greedy mapping took 0.45 to 1.3 kB of memory an edge (two 1500-module chains:
+2,247,001 edges, 1.0 GB, 4.4 s; a generated 2000-module snake with itself: 854,023 edges, 1.2 GB, 2.5 s), so
+two 10,000-module chains would need some 45 GB.  Two million (at most about 2.5 GB and 10 s) admits random
+trees of 4000 modules and two TOP-BOTTOM chains of 1415."""
 
 EXACT_LIMIT = 70
 """Largest module count :func:`best_mapping` solves exactly.
