@@ -23,6 +23,7 @@ import math
 import os
 import re
 import signal
+import socket
 import subprocess
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -48,9 +49,28 @@ EXPERIMENT_INSTANCE = "instances:\n  - {name: a, topology: t.yaml, poses: p.yaml
 
 
 def run(args, folder: Path, stdin: str | None = None) -> Result:
-    p = subprocess.run([str(SMORES), *map(str, args)], check=False, cwd=folder, capture_output=True, env=ENV,
+    args = [str(a) for a in args]
+    if args[0] == "emulate":
+        return _emulate(args, folder)
+    p = subprocess.run([str(SMORES), *args], check=False, cwd=folder, capture_output=True, env=ENV,
                        input=None if stdin is None else stdin.encode(), timeout=HANG_GUARD)
     return Result(p.returncode, p.stdout, p.stderr.decode("utf-8"), folder)
+
+
+def _emulate(args: list, folder: Path) -> Result:
+    """``smores emulate ARGS``, which serves until interrupted: stopped at once should its fleet file appear
+    (the modules are up: the input was not refused), its exit code then replaced by ``"served"``."""
+    fleet = folder / args[args.index("--fleet-out") + 1]
+    proc = subprocess.Popen([str(SMORES), *args], cwd=folder, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default
+    deadline = time.monotonic() + HANG_GUARD
+    while proc.poll() is None and not fleet.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    served = proc.poll() is None
+    if served:
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=HANG_GUARD)
+    return Result("served" if served else proc.returncode, out, err.decode("utf-8"), folder)
 
 
 def _write(folder: Path, files: dict) -> Path:
@@ -146,6 +166,15 @@ SHAPES = [
     Bad("batch-seed-10-120", ("batch", "e.yaml", "-o", "out"),
         {"e.yaml": f"seeds: [{10**120}]\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds[0]",
         ("an integer of 121 digits is out of range", "from 0 to 4294967295"), output=False),
+    Bad("batch-nul-in-a-path", ("batch", "e.yaml", "-o", "out"),  # a traceback (ValueError: embedded null byte)
+        {"e.yaml": 'routes: false\ninstances:\n  - {name: a, topology: "a\\0b", poses: p.yaml}\n'}, "e.yaml:3",
+        "instances[0].topology", ("'a\\x00b' is not allowed", "no NUL character"), output=False),
+    Bad("batch-seeds-past-2-32", ("batch", "e.yaml", "-o", "out"),  # ran, with seeds the schema refuses one by one
+        {"e.yaml": "seeds: {start: 4294967295, count: 2}\n" + EXPERIMENT_INSTANCE}, "e.yaml:1", "seeds.count",
+        ("2 seeds from 4294967295 go past 4294967295", "at most 1 seeds"), output=False),
+    Bad("batch-a-million-jobs", ("batch", "e.yaml", "-o", "out", "-j", "1000000"),  # one process per run started
+        {"e.yaml": "seeds: {count: 3}\n" + EXPERIMENT_INSTANCE}, "--jobs", None,
+        ("1000000 worker processes", "at most 256"), output=False),
     Bad("generated-floor-too-wide", ("generate", "poses", "t.yaml", "--spread", "100", "--min-gap", "0", "--seed", "0"),
         {"t.yaml": PAIR}, "spread", None, ("a floor 100 m wide", "at most 1000 module widths (80 m)")),
     Bad("slow-turns", ("plan", "t.yaml", "p.yaml", "--speed", "10", "--turn-rate", "0.01"),
@@ -180,13 +209,51 @@ EMULATOR_AND_PLOTS = [
     Bad("nan-heading-emulate", ("emulate", "p.yaml", "--fleet-out", "out.json"),
         {"p.yaml": _poses_with("theta: 0.0}\n  b", "theta: .nan}\n  b")}, "p.yaml:2", "modules.a.theta",
         ("nan is not a finite number",), output=False),
+    Bad("emulate-base-port-past-65535", ("emulate", "p.yaml", "--fleet-out", "out.json", "--base-port", "65535"),
+        {"p.yaml": POSES}, "--base-port", None, ("need ports up to 65537", "at most 65533 for 2 modules"),
+        output=False),  # was a traceback (OverflowError of bind)
+    Bad("emulate-loss-nan", ("emulate", "p.yaml", "--fleet-out", "out.json", "--loss", "nan"), {"p.yaml": POSES},
+        "--loss", None, ("nan is not a finite number",), output=False),  # click's range let it through: a traceback
+    Bad("emulate-latency-inf", ("emulate", "p.yaml", "--fleet-out", "out.json", "--latency", "inf"),
+        {"p.yaml": POSES}, "--latency", None, ("inf is not a finite number",), output=False),  # no datagram arrived
+    Bad("emulate-no-modules", ("emulate", "p.yaml", "--fleet-out", "out.json"), {"p.yaml": "modules: {}\n"},
+        "p.yaml:1", "modules", ("a mapping has 0 entries", "at least 1"), output=False),  # a traceback (IndexError)
+    Bad("emulate-unwritable-fleet-file", ("emulate", "p.yaml", "--fleet-out", "p.yaml/out.json"), {"p.yaml": POSES},
+        "p.yaml/out.json", "--fleet-out", ("cannot write",), output=False),  # a traceback, modules up, no file
+    Bad("simulate-pose-noise-nan", ("simulate", "plan.json", "--pose-noise", "nan"), {}, "--pose-noise", None,
+        ("nan is not a finite number",)),  # a traceback (the report's JSON) after the whole run
+    Bad("execute-max-time-nan", ("execute", "plan.json", "--fleet", "f.yaml", "--max-time", "nan"), {},
+        "--max-time", None, ("nan is not a finite number",)),  # a run that never times out
+    Bad("plan-speed-nan", ("plan", "t.yaml", "p.yaml", "--speed", "nan"), {"t.yaml": PAIR, "p.yaml": POSES},
+        "speed", None, ("nan is not a finite number",)),  # click's range let it through: a traceback in routing
+    Bad("deploy-joint-speed-nan", ("deploy", "plan.json", "--joint-speed", "nan"), {}, "--joint-speed", None,
+        ("nan is not a finite number",)),  # a traceback in the deploy planner
+    Bad("check-clearance-nan", ("check", "plan.json", "--clearance", "nan"), {}, "clearance", None,
+        ("nan is not a finite number",)),  # every clearance held: the check vouched for any plan
     Bad("csv-1e400", ("plot", "sub/r.csv", "--kind", "makespan", "-o", "out.png"), {}, "sub/r.csv:2", "makespan",
         ("inf is not a finite number",), output=False),
     Bad("csv-no-rows-names-its-path", ("plot", "sub/mine.csv", "-o", "out.png"), {}, "sub/mine.csv", None,
         ("nothing to plot",), output=False),
 ]
 
-BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS
+WALKER = EXAMPLES / "reconfigure-walker-to-arm"
+RECONFIGURE = ("reconfigure", WALKER / "initial.yaml", WALKER / "goal.yaml", "--poses", "p.yaml")
+CHAIN = "modules: [" + ", ".join(map(str, range(1500))) + "]\nconnections:\n" + "".join(
+    f"  - {{a: {i}, face_a: T, b: {i + 1}, face_b: B}}\n" for i in range(1499))
+"""1500 modules, each TOP on the next one's BOTTOM: with itself, (n - 1)^2 = 2,247,001 pairs of connections."""
+
+RECONFIGURATIONS = [  # the floor of smores reconfigure --poses was not held to smores plan's rule
+    Bad("reconfigure-helper-id-clash", RECONFIGURE, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\nhelpers:\n"
+                                                            "  '5': {x: 2, y: 0, theta: 0}\n"},
+        "p.yaml:4", "helpers.5", ("helper id '5' clashes with module id 5",)),
+    Bad("reconfigure-helper-far", RECONFIGURE, {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\nhelpers:\n"
+                                                       "  H: {x: 900, y: 0, theta: 0}\n"},
+        "p.yaml:4", "helpers.H", ("the floor spans 900.2 m", "1000 module widths (80 m)")),
+    Bad("reconfigure-two-long-chains", ("reconfigure", "i.yaml", "g.yaml"), {"i.yaml": CHAIN, "g.yaml": CHAIN},
+        "i.yaml:2", "connections", ("2247001 pairs", "more than 2000000")),  # mapped in 1 GB; 10,000: some 45 GB
+]
+
+BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS + RECONFIGURATIONS
 assert len({b.id for b in BAD}) == len(BAD)
 
 CSV_HEADER = ("run_id,instance,n,helpers,poses,seed,mode,run,pose_noise,heading_noise,success,groups,actions,"
@@ -226,6 +293,7 @@ DERIVED = {
     "json-1e400-unchecked-field": lambda folder, plan: _write(folder, {"plan.json": re.sub(
         r'"assignment_cost": [^,\n]+', '"assignment_cost": 1e400', _plan_text(plan), count=1)}),
     "bomb-execute-fleet": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
+    "check-clearance-nan": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-fleet-id": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-plan-id": lambda folder, plan: _write(folder, {"long.json": _renamed_module(_plan_text(plan))}),
     "json-duplicate-key": lambda folder, plan: _write(folder, {"dup.json": _plan_text(plan).replace(
@@ -289,6 +357,17 @@ def test_a_device_or_pipe_in_an_experiment_fails_its_runs_not_the_machine(tmp_pa
     assert r.rc == 0 and "Traceback" not in r.err, r.err
     [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
     assert row["success"] == "false" and path in row["message"] and "not a regular file" in row["message"]
+
+
+def test_a_symbolic_link_loop_in_an_experiment_fails_its_run_not_the_batch(tmp_path):
+    """Naming the run's folder resolved the link: a traceback (RuntimeError: Symlink loop)."""
+    _write(tmp_path, {"e.yaml": "routes: false\ninstances:\n  - {name: a, topology: loop.yaml, poses: p.yaml}\n",
+                      "p.yaml": POSES})
+    os.symlink("loop.yaml", tmp_path / "loop.yaml")
+    r = run(["batch", "e.yaml", "-o", "out"], tmp_path)
+    assert r.rc == 0 and "Traceback" not in r.err, r.err
+    [row] = list(csv.DictReader(io.StringIO((tmp_path / "out" / "results.csv").read_text())))
+    assert row["success"] == "false" and "loop.yaml: cannot read" in row["message"], row
 
 
 def test_a_failing_batch_leaves_whole_run_folders_and_no_stale_table(tmp_path):
@@ -515,3 +594,157 @@ def test_a_results_row_without_its_instance_mode_or_success_is_one_line(tmp_path
     r = run(["plot", "r.csv", "--kind", "makespan", "-o", "out.png"], tmp_path)
     assert_error(r, "r.csv:2", column, "the value is empty")
     assert not (tmp_path / "out.png").exists()
+
+
+# --------------------------------------------------------------------------- fleet files (fuzz audit, part 2)
+
+
+def _fleet_text(plan_text: str, first: str = "{host: 127.0.0.1, port: 9}", extra: str = "") -> str:
+    """A fleet file of every module and helper of the plan, the first one's endpoint ``first`` (line 2)."""
+    doc = json.loads(plan_text)
+    ids = [m["id"] for m in doc["initial"]["modules"] + doc["initial"]["helpers"]]
+    lines = [f"  {ids[0]}: {first}\n"] + [f"  {m}: {{host: 127.0.0.1, port: 9}}\n" for m in ids[1:]]
+    return "modules:\n" + "".join(lines) + extra + "mocap: {host: 127.0.0.1, port: 9}\n"
+
+
+@pytest.mark.parametrize("case, first, extra, field, says", [
+    # a host name IDNA cannot encode (a label of 64 characters) was a traceback (UnicodeError)
+    ("idna", "{host: " + "a" * 64 + ".com, port: 9}", "", "host", ("cannot resolve", "label empty or too long")),
+    # these named the plan, not the fleet file
+    ("ipv6", "{host: '::1', port: 9}", "", "host", ("cannot resolve '::1'", "an IPv4 address")),
+    ("port-9.0", "{host: 127.0.0.1, port: 9.0}", "", "port", ("9.0 has the wrong type", "an integer")),
+    ("id-clash", "{host: 127.0.0.1, port: 9}", "  '0': {host: 127.0.0.1, port: 9}\n", None,
+     ("module id '0' clashes with module id 0",)),
+])
+def test_a_bad_fleet_file_is_one_line_naming_it(jobs, tmp_path, case, first, extra, field, says):
+    plan = _plan_text(jobs["plan"])
+    assert json.loads(plan)["initial"]["modules"][0]["id"] == 0
+    _write(tmp_path, {"plan.json": plan, "f.yaml": _fleet_text(plan, first, extra)})
+    r = run(["execute", "plan.json", "--fleet", "f.yaml", "--log", "run.mcap", "-o", "out.json"], tmp_path)
+    if field is None:
+        assert_error(r, "f.yaml:9", "modules.0", *says)
+    else:
+        assert_error(r, "f.yaml:2", f"modules.0.{field}", *says)
+    assert_no_output_file(tmp_path)
+    assert not (tmp_path / "run.mcap").exists(), "refused before the log is opened"
+
+
+@pytest.mark.parametrize("command, option, value, says", [
+    # numpy refuses a negative seed: a traceback once the run began
+    (("emulate", "p.yaml", "--fleet-out", "fleet.yaml"), "--seed", "-1", "-1 is not in the range 0<=x<=4294967295"),
+    (("simulate", "plan.json"), "--seed", "-1", "-1 is not in the range 0<=x<=4294967295"),
+    # motion-capture noise of 1e308 m overflowed (RuntimeWarnings on stderr); an experiment's is at most 1
+    (("simulate", "plan.json"), "--pose-noise", "1e308", "1e+308 is not in the range 0<=x<=1"),
+    (("simulate", "plan.json"), "--heading-noise", "1e308", "1e+308 is not in the range 0<=x<=1"),
+    (("execute", "plan.json", "--fleet", "f.yaml"), "--max-time", "1e308", "1e+308 is not in the range 0<x<=86400"),
+])
+def test_an_option_out_of_its_range_is_refused_by_click(tmp_path, command, option, value, says):
+    r = run([*command, option, value], _write(tmp_path, {"p.yaml": POSES}))
+    assert r.rc == 2 and "Traceback" not in r.err, r.err
+    assert f"Invalid value for '{option}': {says}" in r.err, r.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml"]
+
+
+@pytest.mark.parametrize("address, says", [
+    ("garbage", "missing port number"),  # a traceback of Client.__del__ after the line, 20 s later
+    ("tcp://127.0.0.1:99999", "port 99999 is not in 1..65535"),
+])
+def test_a_scheduler_address_that_is_no_address_is_one_line(tmp_path, address, says):
+    pytest.importorskip("distributed")
+    _write(tmp_path, {"e.yaml": EXPERIMENT_INSTANCE})
+    r = run(["batch", "e.yaml", "-o", "out", "--scheduler", address], tmp_path)
+    assert_error(r, "--scheduler", None, f"{address!r} is not a scheduler address", says)
+    assert not (tmp_path / "out").exists()
+
+
+def test_emulate_serves_more_modules_than_select_can_watch(tmp_path):
+    """1100 modules, one socket each: ``select()`` refuses descriptors past 1023, and the emulator stopped at once
+    after writing its fleet file; the last module must answer a Wheel command."""
+    from smores_cli.execution.link import protocol
+
+    n = 1100
+    _write(tmp_path, {"p.yaml": "modules:\n" + "".join(f"  m{i}: {{x: {0.2 * (i % 50):.1f}, y: {0.2 * (i // 50):.1f}, "
+                                                        "theta: 0}\n" for i in range(n))})
+    proc = subprocess.Popen([str(SMORES), "emulate", "p.yaml", "--fleet-out", "fleet.yaml"], cwd=tmp_path, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=interruptible)  # noqa: PLW1509 - SIGINT at its default in the child
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        deadline = time.monotonic() + HANG_GUARD
+        while not (tmp_path / "fleet.yaml").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (tmp_path / "fleet.yaml").exists(), proc.communicate(timeout=10)
+        last = max(yaml.safe_load((tmp_path / "fleet.yaml").read_text())["modules"].items(),
+                   key=lambda kv: kv[1]["port"])
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.2)
+        answered = False
+        for seq in range(1, 51):  # 10 s at most
+            sock.sendto(protocol.encode(str(last[0]), seq, protocol.Wheel(0.0, 0.0)), ("127.0.0.1", last[1]["port"]))
+            try:
+                reply = protocol.decode(sock.recvfrom(65535)[0])
+            except TimeoutError:
+                continue
+            answered = isinstance(reply.body, protocol.State) and reply.module == str(last[0])
+            if answered:
+                break
+        assert answered and proc.poll() is None, "the last module did not answer"
+    finally:
+        sock.close()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=HANG_GUARD)
+    assert proc.returncode == 0 and "Traceback" not in err.decode(), err.decode()
+
+
+# --------------------------------------------------------------------------- a reconfiguration's initial connections
+
+
+@pytest.fixture(scope="module")
+def reconfiguration(tmp_path_factory):
+    """The routed walker-to-arm reconfiguration plan (module 3 at the origin), as text."""
+    folder = _write(tmp_path_factory.mktemp("reconfiguration"), {"p.yaml": "modules:\n  3: {x: 0, y: 0, theta: 0}\n"})
+    made = run([*RECONFIGURE, "-o", "plan.json"], folder)
+    assert made.rc == 0, made.err
+    return (folder / "plan.json").read_text(encoding="utf-8")
+
+
+def _first_connection(**edit):
+    return lambda cs: cs[0].update(edit)
+
+
+INITIAL_CONNECTIONS = {  # id: (edit of initial_connections, [0] being 3 TOP - 1 BOTTOM; field, what the line says)
+    "off-the-floor": (_first_connection(a=99), "initial_connections[0].a", "99 is not a module of the floor"),
+    "id-of-another-type": (_first_connection(a="3"), "initial_connections[0].a", "'3' and 3 differ"),
+    "to-itself": (_first_connection(b=3), "initial_connections[0]", "module 3 is connected to itself"),
+    "faces-apart": (_first_connection(b=11), "initial_connections[0]",
+                    "do not put face TOP of 3 against face BOTTOM of 11"),
+    "a-face-twice": (lambda cs: cs.append(dict(cs[0])), "initial_connections[10].face_a",
+                     "face TOP of module 3 is in two initial connections (also initial_connections[0])"),
+}
+
+
+@pytest.mark.parametrize("command", ["simulate", "emulate"])
+@pytest.mark.parametrize("case", INITIAL_CONNECTIONS, ids=list(INITIAL_CONNECTIONS))
+def test_initial_connections_the_floor_cannot_hold_are_one_line(reconfiguration, tmp_path, case, command):
+    """PyBullet's world refused them with a traceback (KeyError, ValueError); the emulator started connected
+    modules that are not there, or apart."""
+    edit, field, says = INITIAL_CONNECTIONS[case]
+    doc = json.loads(reconfiguration)
+    assert doc["initial_connections"][0] == {"a": 3, "face_a": "TOP", "b": 1, "face_b": "BOTTOM"}
+    assert len(doc["initial_connections"]) == 10
+    edit(doc["initial_connections"])
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    args = (["simulate", "plan.json", "-o", "out.json"] if command == "simulate"
+            else ["emulate", "--plan", "plan.json", "--fleet-out", "out.json"])
+    r = run(args, tmp_path)
+    assert_error(r, "plan.json", field, says)
+    assert_no_output_file(tmp_path)
+
+
+def test_emulate_names_the_plan_of_a_bad_initial_connection(reconfiguration, tmp_path):
+    doc = json.loads(reconfiguration)
+    doc["initial_connections"][0]["face_a"] = "X"  # the line had no file
+    _write(tmp_path, {"plan.json": json.dumps(doc)})
+    r = run(["emulate", "--plan", "plan.json", "--fleet-out", "out.json"], tmp_path)
+    assert_error(r, "plan.json", "initial_connections[0].face_a", "'X' is not a face")
+    assert_no_output_file(tmp_path)

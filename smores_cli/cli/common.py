@@ -10,6 +10,7 @@ command module that runs, never by ``smores --help`` or ``--version``.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import sys
 from pathlib import Path
@@ -22,6 +23,7 @@ from smores_cli.io import dumps, locate_error, schemas, write_text
 __all__ = [
     "MODULE_WIDTH",
     "FilePath",
+    "FiniteRange",
     "Progress",
     "call_core",
     "emit",
@@ -100,13 +102,29 @@ spanning_option = click.option("--spanning-tree", is_flag=True,
 input_path = FilePath(dir_okay=False, allow_dash=True)
 
 
+class FiniteRange(click.FloatRange):
+    """click's :class:`~click.FloatRange` that also refuses NaN and infinities, as a bad value: one line, exit 1.
+
+    click's ranges let NaN through (every comparison with it is false), and an
+    infinity where the range has no bound; a value out of the range stays
+    click's usage error (exit 2).
+    """
+
+    def convert(self, value, param, ctx):
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            raise InputError(f"{number} is not a finite number", expected="a finite number",
+                             field=None if param is None else max(param.opts, key=len))
+        return number
+
+
 def schema_range(name: str, *path: str):
     """A click range type holding an option to the range of a field of schema ``name`` (``docs/formats.md``)."""
     node = schemas.schema(name)
     for key in path:
         node = node[key]
     lo = node.get("minimum", node.get("exclusiveMinimum"))
-    kind = click.IntRange if node.get("type") == "integer" else click.FloatRange
+    kind = click.IntRange if node.get("type") == "integer" else FiniteRange
     return kind(lo, node.get("maximum"), min_open="exclusiveMinimum" in node)
 
 
@@ -142,7 +160,7 @@ _LIMITS = [
                  help="Routing grid cell, m (Sec. 6: 0.10)."),
 ]
 CLEARANCE = click.option(
-    "--clearance", type=click.FloatRange(0.0, 0.1), default=_KIN.clearance, show_default=True,
+    "--clearance", type=FiniteRange(0.0, 0.1), default=_KIN.clearance, show_default=True,
     help="Metres a moving module keeps from docked modules away from its own docking (safety contract v2).")
 
 

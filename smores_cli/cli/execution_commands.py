@@ -15,9 +15,27 @@ import click
 
 from smores_cli.core import ExecutionError, InputError, SmoresError
 
-from .common import MODULE_WIDTH, FilePath, Progress, call_core, emit, input_path, output_option
+from .common import (
+    MODULE_WIDTH,
+    FilePath,
+    FiniteRange,
+    Progress,
+    call_core,
+    emit,
+    input_path,
+    output_option,
+    schema_range,
+)
 
 __all__ = ["emulate", "execute", "plot", "simulate"]
+
+SEED = schema_range("experiment", "$defs", "seed")
+"""A seed option: 0 to 2^32 - 1, as an experiment's seeds (numpy refuses a negative one)."""
+MAX_TIME = schema_range("experiment", "properties", "max_time")
+"""``--max-time``: greater than 0 and at most a day (86,400 s), as an experiment's ``max_time``."""
+POSE_NOISE, HEADING_NOISE = (schema_range("experiment", "properties", "noise", "items", "properties", k)
+                             for k in ("pose", "heading"))
+"""``--pose-noise`` (m) and ``--heading-noise`` (rad): 0 to 1, as an experiment's noise levels."""
 
 
 def _key(key_file, read_key):
@@ -34,13 +52,14 @@ def _key(key_file, read_key):
 @click.argument("plan_file", metavar="PLAN", type=input_path)
 @click.option("--log", "log_path", type=FilePath(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the motion-capture noise.")
-@click.option("--pose-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
-              help="Motion-capture position noise (standard deviation), m.")
-@click.option("--heading-noise", type=click.FloatRange(min=0), default=0.0, show_default=True,
-              help="Motion-capture heading noise (standard deviation), rad.")
-@click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Simulated seconds before the run stops as failed [default: 3 x the planned makespan + 120].")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the motion-capture noise.")
+@click.option("--pose-noise", type=POSE_NOISE, default=0.0, show_default=True,
+              help="Motion-capture position noise (standard deviation), m, at most 1.")
+@click.option("--heading-noise", type=HEADING_NOISE, default=0.0, show_default=True,
+              help="Motion-capture heading noise (standard deviation), rad, at most 1.")
+@click.option("--max-time", type=MAX_TIME, default=None,
+              help="Simulated seconds before the run stops as failed, at most a day [default: 3 x the planned "
+                   "makespan + 120].")
 @click.option("--gui", is_flag=True, help="Open PyBullet's viewer (needs a display).")
 @click.option("--engine", type=click.Choice(["pybullet", "ideal"]), default="pybullet", show_default=True,
               help="pybullet: contact physics; ideal: exact Eq. 4 kinematics and ideal connectors, no contacts "
@@ -77,11 +96,11 @@ def simulate(plan_file, log_path, seed, pose_noise, heading_noise, max_time, gui
 @click.option("--bind", default="127.0.0.1", show_default=True, help="Address the virtual modules listen on.")
 @click.option("--base-port", type=click.IntRange(0, 65535), default=0, show_default=True,
               help="Module i (in id order) on N + i, the motion capture on N + the count; 0: any free ports.")
-@click.option("--loss", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
+@click.option("--loss", type=FiniteRange(0, 1, max_open=True), default=0.0, show_default=True,
               help="Probability that a datagram in or out is lost.")
-@click.option("--latency", type=click.FloatRange(min=0), default=0.0, show_default=True,
+@click.option("--latency", type=FiniteRange(min=0), default=0.0, show_default=True,
               help="Delay of every datagram in or out, s.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the packet loss.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the packet loss.")
 @click.option("--state-out", type=FilePath(dir_okay=False, writable=True), default=None,
               help="On SIGINT/SIGTERM, write the final poses and connections here (JSON).")
 @click.option("--key-file", type=input_path, default=None,
@@ -109,7 +128,7 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
         doc, src = load_json(plan_file, "plan", formats=(docs.PLAN,))
         plan = call_core(docs.read_plan, doc, sources={"topology": src})
         floor = plan.assignment.floor
-        connections, _ = docs.read_initial_connections(doc)
+        connections, _ = call_core(docs.read_initial_connections, doc, plan, sources={"topology": src})
         module_width = plan.assignment.unfolding.topology.module_width
     else:
         floor, src = load_poses(poses_file)
@@ -127,8 +146,9 @@ def emulate(poses_file, plan_file, fleet_out, bind, base_port, loss, latency, se
 @click.option("--log", "log_path", type=FilePath(dir_okay=False, writable=True), default=None,
               help="Write the run to this MCAP file (Foxglove-readable).")
 @click.option("--key-file", type=input_path, default=None, help="Shared key: sign every datagram with it.")
-@click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Seconds before the run stops as failed [default: 3 x the planned makespan + 120].")
+@click.option("--max-time", type=MAX_TIME, default=None,
+              help="Seconds before the run stops as failed, at most a day [default: 3 x the planned makespan "
+                   "+ 120].")
 @output_option
 def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
     """Run a routed plan on the modules of a fleet over UDP; print a smores.report/1 report.
@@ -148,7 +168,8 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
     with Progress("executing") as progress:
         try:
             report = call_core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,
-                               progress=progress, fleet_file=fsrc.file, sources={"topology": src})
+                               progress=progress, fleet_file=fsrc.file, fleet_source=fsrc,
+                               sources={"topology": src})
         except ExecutionError as err:  # the fleet did not come up or stopped answering: the fleet file's
             raise (err if err.file not in (None, src.file) else ExecutionError(
                 err.message, file=fsrc.file, field=err.field, expected=err.expected)) from None

@@ -22,6 +22,7 @@ from smores_cli.planning import plan as plan_core
 
 from .common import (
     CLEARANCE,
+    FiniteRange,
     call_core,
     emit,
     input_path,
@@ -168,12 +169,12 @@ def route(document, routing, output):
 @click.command()
 @click.argument("plan_file", metavar="PLAN", type=input_path)
 @CLEARANCE
-@click.option("--module-width", type=click.FloatRange(0.001, 10), default=SMORES_EP.width, show_default=True,
+@click.option("--module-width", type=FiniteRange(0.001, 10), default=SMORES_EP.width, show_default=True,
               help="Side of the modules' square bodies, m (SMORES-EP's by default); the plan's own "
                    "module_width is not trusted.")
-@click.option("--max-speed", type=click.FloatRange(0.0001, 10), default=Kinematics.speed, show_default=True,
+@click.option("--max-speed", type=FiniteRange(0.0001, 10), default=Kinematics.speed, show_default=True,
               help="Fastest the modules drive, m/s (Eq. 4); the plan's declared kinematics are not trusted.")
-@click.option("--max-turn-rate", type=click.FloatRange(0.001, 100), default=Kinematics.turn_rate,
+@click.option("--max-turn-rate", type=FiniteRange(0.001, 100), default=Kinematics.turn_rate,
               show_default=True, help="Fastest the modules turn, rad/s (Eq. 4).")
 @output_option
 def check(plan_file, clearance, module_width, max_speed, max_turn_rate, output):
@@ -205,8 +206,9 @@ _CHECK_HINTS = {"speed": ("limit", "; other modules' limit: --max-speed"),
 """kind -> (what the message says, the option that states other hardware) for the first violation's line."""
 
 
-_JOINT_SPEED = click.option("--joint-speed", type=click.FloatRange(0.01, 10.0), default=JOINT_SPEED,
-                            show_default=True, help="Fastest any joint turns in the deploy phase, rad/s.")
+_JOINT_SPEED = click.option("--joint-speed", type=FiniteRange(0.01, 10.0), default=JOINT_SPEED,
+                            show_default=True,
+                            help="Fastest any joint turns in the deploy phase, rad/s.")
 
 
 @click.command()

@@ -48,7 +48,11 @@ from smores_cli.io import dumps, write_text
 from .experiment import RunSpec
 from .results import COLUMNS, failed_row, results_csv, summary_markdown
 
-__all__ = ["BatchResult", "Interrupted", "lost_run", "one_line", "redo_commands", "run_batch", "run_log"]
+__all__ = ["MAX_JOBS", "BatchResult", "Interrupted", "lost_run", "one_line", "redo_commands", "run_batch", "run_log"]
+
+MAX_JOBS = 256
+"""Worker processes of the local pool (``--jobs`` without ``--scheduler``): each is a Python with numpy and scipy
+(about 100 MB), so ``-j 100000`` of a large experiment would start as many processes as it has runs."""
 
 _ROW = "row.json"
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -226,15 +230,24 @@ def _connect(address: str):
     """A Dask client of the scheduler at ``address``."""
     try:
         from distributed import Client
+        from distributed.comm import get_address_host_port
     except ImportError:
         raise InputError("--scheduler needs dask.distributed, which is not installed", field="--scheduler",
                          expected="pip install 'smores[cluster]'") from None
+    expected = "the address of a running dask scheduler, tcp://host:port"
+    try:  # before a Client: one that fails on the address waits 20 s at exit to close, printing a traceback
+        _, port = get_address_host_port(address)
+    except ValueError as exc:
+        raise InputError(f"{address!r} is not a scheduler address: {one_line(exc)}", field="--scheduler",
+                         expected=expected) from None
+    if not 1 <= port <= 65535:
+        raise InputError(f"{address!r} is not a scheduler address: port {port} is not in 1..65535",
+                         field="--scheduler", expected=expected)
     try:
         return Client(address, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {one_line(exc)}",
-                         field="--scheduler", expected="the address of a running dask scheduler, "
-                                                       "tcp://host:port") from None
+                         field="--scheduler", expected=expected) from None
 
 
 def _dask(specs, client, fn, limit: int | None):
@@ -359,10 +372,14 @@ def run_batch(experiment, out_dir, *, jobs: int | None = None, scheduler: str | 
     Raises
     ------
     InputError
-        The results folder cannot be written, the scheduler cannot be reached.
+        The results folder cannot be written, the scheduler cannot be reached, ``jobs`` is more than
+        :data:`MAX_JOBS` local processes.
     Interrupted
         On Ctrl-C; the finished runs keep their folders, no ``results.csv`` is written.
     """
+    if scheduler is None and jobs is not None and jobs > MAX_JOBS:
+        raise InputError(f"{jobs} worker processes on this machine", field="--jobs",
+                         expected=f"at most {MAX_JOBS} (docs/formats.md, Limits), or --scheduler for a cluster")
     out = Path(out_dir)
     specs = list(experiment.runs)
     rows = {s.run_id: _finished(out, s, retry_failed) for s in specs}

@@ -32,13 +32,21 @@ def _display(path: Path) -> str:
     return rel if not rel.startswith("..") else str(path)
 
 
+def _folder(path: Path) -> str:
+    """The name of the folder ``path`` is in, symbolic links followed where they lead somewhere."""
+    try:
+        return path.resolve().parent.name
+    except (OSError, RuntimeError, ValueError):  # RuntimeError: a symbolic link loop (Python < 3.13)
+        return Path(os.path.abspath(path)).parent.name
+
+
 def _read(path: Path) -> Text:
     name = _display(path)
     try:
         text, _ = read_text(str(path), pipes=False)
     except SmoresError as err:
-        return Text(name=name, text=None, error=err.one_line(), folder=path.resolve().parent.name)
-    return Text(name=name, text=text, folder=path.resolve().parent.name)
+        return Text(name=name, text=None, error=err.one_line(), folder=_folder(path))
+    return Text(name=name, text=text, folder=_folder(path))
 
 
 def _count(value, default: int) -> int:
@@ -46,6 +54,20 @@ def _count(value, default: int) -> int:
     if value is None:
         return default
     return int(value["count"]) if isinstance(value, dict) else len(value)
+
+
+def _check_seed_ranges(data: dict, source) -> None:
+    """Refuse a ``seeds: {start, count}`` whose last seed passes the largest seed (the schema bounds each)."""
+    top = schemas.schema("experiment")["$defs"]["seed"]["maximum"]
+    blocks = [("seeds", data.get("seeds"))] + [(f"instances[{i}].seeds", inst.get("seeds"))
+                                               for i, inst in enumerate(data["instances"])]
+    for field, value in blocks:
+        if isinstance(value, dict):
+            start, count = int(value.get("start", 0)), int(value["count"])
+            if start + count - 1 > top:
+                raise source.locate(InputError(
+                    f"{count} seeds from {start} go past {top}, the last seed", field=f"{field}.count",
+                    expected=f"at most {top - start + 1} seeds from {start} (seeds are 0 to {top})"))
 
 
 def _check_run_count(data: dict, source) -> None:
@@ -92,6 +114,7 @@ def load_experiment(path: str) -> Experiment:
     data, source = parse_yaml(text, name)
     schemas.check(data, "experiment", source)
     check_values(data, source, field_path)
+    _check_seed_ranges(data, source)
     _check_run_count(data, source)
     try:
         check_kinematics(Kinematics(**{k: float(v) for k, v in (data.get("kinematics") or {}).items()}))

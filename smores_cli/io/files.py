@@ -147,19 +147,25 @@ def _joints(block, modules, source: Source) -> tuple:
     by_text = {str(m): m for m in modules if isinstance(m, (int, str)) and not isinstance(m, bool)}
     out = []
     for key, angles in block.items():
-        if isinstance(key, bool) or not isinstance(key, (int, str)):
-            raise source.locate(InputError(f"{yaml_text(key)} is not a module id", field=field_path("joints", key, False),
-                                           expected="an integer or a string"))
+        _module_key(key, "joints", source)
         out.append((by_text.get(str(key), key), JointAngles(**{k: float(v) for k, v in (angles or {}).items()})))
     return tuple(out)
+
+
+def _module_key(key, parent: str, source: Source) -> str:
+    """The field path of mapping key ``key`` under ``parent``, which must be a module id (an integer or a
+    string; ``true``, ``null`` and ``1.5`` are refused, spelt as YAML spells them)."""
+    field = field_path(parent, key, False)
+    if isinstance(key, bool) or not isinstance(key, (int, str)):
+        raise source.locate(InputError(f"{yaml_text(key)} is not a module id", field=field,
+                                       expected="an integer or a string"))
+    return field
 
 
 def _poses(block: dict, group: str, source: Source) -> Poses:
     ids, rows = [], []
     for m, p in (block or {}).items():
-        if isinstance(m, bool) or not isinstance(m, (int, str)):
-            raise source.locate(InputError(f"{yaml_text(m)} is not a module id", field=field_path(group, m, False),
-                                           expected="an integer or a string"))
+        _module_key(m, group, source)
         ids.append(m)
         rows.append([float(p["x"]), float(p["y"]), wrap_heading(float(p["theta"]))])
     return Poses(tuple(ids), np.array(rows, dtype=float).reshape(len(ids), 3))
@@ -211,14 +217,29 @@ _SCHEMA_OF_FORMAT = {"smores.unfolded/1": "unfolded", "smores.assigned/1": "assi
 
 def load_fleet(path: str) -> tuple[dict, Source]:
     """Parse and schema-check a fleet YAML file (``modules: {id: {host, port}}``, ``mocap: {host, port}``); ids
-    as in a poses file (:func:`smores_cli.core.check_id`)."""
+    as in a poses file: integers or strings (:func:`smores_cli.core.check_id`), ``1`` and ``'1'`` the same id on
+    the wire; ports are integers (the schema lets ``9.0`` through)."""
     data, source = _load_yaml_file(path, "fleet")
-    for m in data["modules"]:
+    names = {}
+    for m, where in data["modules"].items():
+        field = _module_key(m, "modules", source)
         try:
-            check_id(m, f"modules.{m}", "fleet")
+            check_id(m, field, "fleet")
+            if str(m) in names:
+                raise InputError(f"module id {m!r} clashes with module id {names[str(m)]!r}", field=field,
+                                 expected="distinct ids (1 and '1' count as the same)")
+            names[str(m)] = m
         except InputError as err:
             raise source.locate(err) from None
+        _integer_port(where, f"{field}.port", source)
+    _integer_port(data["mocap"], "mocap.port", source)
     return data, source
+
+
+def _integer_port(endpoint: dict, field: str, source: Source) -> None:
+    port = endpoint["port"]
+    if not isinstance(port, int):  # 9.0: an integer to JSON Schema, not to a socket
+        raise source.locate(InputError(f"{port!r} has the wrong type", field=field, expected="an integer"))
 
 
 def load_json(path: str, schema_name: str | None = None, formats: tuple = ()) -> tuple[dict, Source]:
