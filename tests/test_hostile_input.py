@@ -225,11 +225,13 @@ EMULATOR_AND_PLOTS = [
     Bad("execute-max-time-nan", ("execute", "plan.json", "--fleet", "f.yaml", "--max-time", "nan"), {},
         "--max-time", None, ("nan is not a finite number",)),  # a run that never times out
     Bad("plan-speed-nan", ("plan", "t.yaml", "p.yaml", "--speed", "nan"), {"t.yaml": PAIR, "p.yaml": POSES},
-        "speed", None, ("nan is not a finite number",)),  # click's range let it through: a traceback in routing
+        "--speed", None, ("nan is not a finite number",)),  # click's range let it through: a traceback in routing
     Bad("deploy-joint-speed-nan", ("deploy", "plan.json", "--joint-speed", "nan"), {}, "--joint-speed", None,
         ("nan is not a finite number",)),  # a traceback in the deploy planner
-    Bad("check-clearance-nan", ("check", "plan.json", "--clearance", "nan"), {}, "clearance", None,
+    Bad("check-clearance-nan", ("check", "plan.json", "--clearance", "nan"), {}, "--clearance", None,
         ("nan is not a finite number",)),  # every clearance held: the check vouched for any plan
+    Bad("check-max-speed-nan", ("check", "plan.json", "--max-speed", "nan"), {}, "--max-speed", None,
+        ("nan is not a finite number",)),  # every option of a number range is one type that refuses NaN
     Bad("csv-1e400", ("plot", "sub/r.csv", "--kind", "makespan", "-o", "out.png"), {}, "sub/r.csv:2", "makespan",
         ("inf is not a finite number",), output=False),
     Bad("csv-no-rows-names-its-path", ("plot", "sub/mine.csv", "-o", "out.png"), {}, "sub/mine.csv", None,
@@ -294,6 +296,7 @@ DERIVED = {
         r'"assignment_cost": [^,\n]+', '"assignment_cost": 1e400', _plan_text(plan), count=1)}),
     "bomb-execute-fleet": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "check-clearance-nan": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
+    "check-max-speed-nan": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-fleet-id": lambda folder, plan: _write(folder, {"plan.json": _plan_text(plan)}),
     "long-plan-id": lambda folder, plan: _write(folder, {"long.json": _renamed_module(_plan_text(plan))}),
     "json-duplicate-key": lambda folder, plan: _write(folder, {"dup.json": _plan_text(plan).replace(
