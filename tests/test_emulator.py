@@ -106,6 +106,14 @@ def test_start_stop_documents():
     assert state["connections"] == []
 
 
+def test_every_interface_is_named_so_in_the_fleet_document():
+    """``--bind ""`` binds every interface; the fleet document says 0.0.0.0, a host ``smores execute`` takes
+    (``''`` it refuses)."""
+    with Emulator({1: (0.0, 0.0, 0.0)}, bind="") as emu:
+        doc = emu.fleet_doc
+        assert {v["host"] for v in [*doc["modules"].values(), doc["mocap"]]} == {"0.0.0.0"}
+
+
 def test_fixed_base_port():
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))

@@ -253,6 +253,10 @@ RECONFIGURATIONS = [  # the floor of smores reconfigure --poses was not held to 
         "p.yaml:4", "helpers.H", ("the floor spans 900.2 m", "1000 module widths (80 m)")),
     Bad("reconfigure-two-long-chains", ("reconfigure", "i.yaml", "g.yaml"), {"i.yaml": CHAIN, "g.yaml": CHAIN},
         "i.yaml:2", "connections", ("2247001 pairs", "more than 2000000")),  # mapped in 1 GB; 10,000: some 45 GB
+    Bad("reconfigure-two-widths", ("reconfigure", "i.yaml", "g.yaml"),  # planned with the goal's width before
+        {"i.yaml": "modules: [0, 1]\nmodule_width: 0.08\nconnections:\n  - {a: 0, face_a: T, b: 1, face_b: B}\n",
+         "g.yaml": "modules: [0, 1]\nmodule_width: 0.1\nconnections:\n  - {a: 0, face_a: L, b: 1, face_b: B}\n"},
+        "i.yaml:2", "module_width", ("0.08 m wide and the goal's 0.1 m", "the same module_width in both")),
 ]
 
 BAD = NUMBERS + SHAPES + IDS + EMULATOR_AND_PLOTS + RECONFIGURATIONS

@@ -126,10 +126,15 @@ class Mapping:
 
 
 def _check_sizes(initial: Topology, goal: Topology) -> None:
+    """The same modules in both: as many, and as wide (the goal's poses are laid out with its width)."""
     if len(initial.modules) != len(goal.modules):
         raise InputError(f"the initial topology has {len(initial.modules)} modules and the goal "
                          f"{len(goal.modules)}", field="modules",
                          expected="the same number of modules in both")
+    if initial.module_width != goal.module_width:
+        raise InputError(f"the initial topology's modules are {initial.module_width:g} m wide and the goal's "
+                         f"{goal.module_width:g} m", field="module_width", subject="topology",
+                         expected="the same module_width in both: one set of modules reconfigures")
 
 
 def _orientation_key(c):

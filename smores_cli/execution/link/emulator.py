@@ -157,7 +157,8 @@ class Emulator:
     module_width : float
         w, metres.
     bind : str
-        Address every socket binds to (and that the fleet document gives the host).
+        Address every socket binds to (and that the fleet document gives the host); ``""`` is
+        ``"0.0.0.0"``, every interface.
     base_port : int
         0: ephemeral ports; else module ``i`` (id_key order) on ``base_port + i``, motion capture on
         ``base_port + n``.
@@ -189,7 +190,7 @@ class Emulator:
             raise ValueError("module ids must stay distinct as strings (e.g. not both 1 and '1')")
         self.fleet = IdealFleet(poses, helpers=helpers, module_width=module_width, mocap_hz=rate_hz,
                                 connections=connections)
-        self.bind = bind
+        self.bind = bind or "0.0.0.0"  # "" is every interface to bind(); the fleet document names it so
         self.base_port = int(base_port)
         self.loss = float(loss)
         self.latency = float(latency)
