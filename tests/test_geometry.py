@@ -9,8 +9,10 @@ from smores_cli.core.geometry import (
     Face,
     child_offset,
     compose,
+    face_gap,
     fit_rigid,
     frame_onto,
+    mates,
     parse_face,
     relative,
     segment_gaps,
@@ -117,3 +119,21 @@ def test_fit_rigid_recovers_a_rigid_motion(dth, tx, ty, k, seed):
 def test_frame_onto_takes_one_pose_onto_the_other(a, b):
     got = compose(frame_onto(a, b), np.array(a))[0]
     assert got[:2] == pytest.approx(b[:2], abs=1e-9) and abs(math.remainder(got[2] - b[2], 2 * math.pi)) < 1e-9
+
+
+def test_face_gap_measures_from_face_a_along_its_normal():
+    """Module a at the origin facing +x with TOP; b's BOTTOM faces it 3 mm out and 2 mm to the left of a's
+    normal, turned 5 degrees: the gap, offset and angle read in a's face frame (Sec. 3)."""
+    w = 0.08
+    b = (w + 0.003, 0.002, math.radians(5.0))  # b's BOTTOM (angle pi in its frame) points back at a
+    gap, offset, angle = face_gap((0.0, 0.0, 0.0), Face.TOP, b, Face.BOTTOM, w)
+    # b's BOTTOM face centre: b's centre minus w/2 along its heading
+    bx, by = b[0] - w / 2 * math.cos(b[2]), b[1] - w / 2 * math.sin(b[2])
+    assert gap == pytest.approx(bx - w / 2) and offset == pytest.approx(by)
+    assert angle == pytest.approx(-math.radians(5.0))
+    assert mates((0.0, 0.0, 0.0), Face.TOP, b, Face.BOTTOM, w)
+    assert not mates((0.0, 0.0, 0.0), Face.TOP, (w + 0.006, 0.0, 0.0), Face.BOTTOM, w)  # 6 mm: past 4 mm
+    t = math.radians(12.0)  # b's BOTTOM face centred on a's TOP, but turned 12 degrees: past 10
+    assert not mates((0.0, 0.0, 0.0), Face.TOP, (w / 2 + w / 2 * math.cos(t), w / 2 * math.sin(t), t), Face.BOTTOM, w)
+    t = math.radians(8.0)  # the same at 8 degrees mates
+    assert mates((0.0, 0.0, 0.0), Face.TOP, (w / 2 + w / 2 * math.cos(t), w / 2 * math.sin(t), t), Face.BOTTOM, w)

@@ -207,8 +207,7 @@ _CHECK_HINTS = {"speed": ("limit", "; other modules' limit: --max-speed"),
 
 
 _JOINT_SPEED = click.option("--joint-speed", type=FiniteRange(0.01, 10.0), default=JOINT_SPEED,
-                            show_default=True,
-                            help="Fastest any joint turns in the deploy phase, rad/s.")
+                            show_default=True, help="Fastest any joint turns in the deploy phase, rad/s.")
 
 
 @click.command()

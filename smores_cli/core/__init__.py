@@ -29,7 +29,7 @@ _NAMES = {
     **dict.fromkeys(["SmoresError", "InputError", "PlanningError", "ExecutionError"], "errors"),
     **dict.fromkeys(["Face", "FACE_QUARTER", "QUARTER_DIR", "parse_face", "face_names", "child_offset", "wrap_angle",
                      "compose", "relative", "nearest_heading", "point_path_distance", "segment_gaps", "fit_rigid",
-                     "frame_onto"], "geometry"),
+                     "frame_onto", "ACCEPT_NORMAL", "ACCEPT_PARALLEL", "ACCEPT_ANGLE", "face_gap", "mates"], "geometry"),
     **dict.fromkeys(["ModuleId", "id_key", "sorted_ids", "connection_key", "Connection", "Topology", "Poses", "Floor",
                      "RootedTree", "Unfolding", "Assignment", "Action", "Group", "Kinematics", "ScheduledAction",
                      "Choreography", "Plan", "SCHEDULES"], "model"),

@@ -85,8 +85,8 @@ def assign(unfolding: Unfolding, floor: Floor) -> Assignment:
     """
     modules = floor.modules
     m_tau = root_module(modules)
-    local = unfolding.placed(modules.pose(m_tau))  # BFS order, tau first
-    world = local.array
+    placed = unfolding.placed(modules.pose(m_tau))  # BFS order, tau first
+    world = placed.array
     others = [m for m in modules.ids if m != m_tau]
     start = np.array([modules.pose(m)[:2] for m in others]).reshape(-1, 2)
     cost = cdist(start, world[1:, :2]) if others else np.zeros((0, 0))
@@ -94,7 +94,7 @@ def assign(unfolding: Unfolding, floor: Floor) -> Assignment:
     mapping = {unfolding.root: m_tau}
     targets = {m_tau: world[0]}
     for i, m in enumerate(others):
-        v = local.ids[1 + col[i]]
+        v = placed.ids[1 + col[i]]
         mapping[v] = m
         targets[m] = world[1 + col[i]]
     total = float(cost[np.arange(len(others)), col].sum()) if others else 0.0

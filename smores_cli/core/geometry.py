@@ -40,14 +40,19 @@ import math
 import numpy as np
 
 __all__ = [
+    "ACCEPT_ANGLE",
+    "ACCEPT_NORMAL",
+    "ACCEPT_PARALLEL",
     "FACE_QUARTER",
     "QUARTER_DIR",
     "Face",
     "child_offset",
     "compose",
+    "face_gap",
     "face_names",
     "fit_rigid",
     "frame_onto",
+    "mates",
     "nearest_heading",
     "parse_face",
     "point_path_distance",
@@ -137,6 +142,49 @@ def child_offset(face: Face, child_face: Face) -> tuple[int, int, int]:
 def wrap_angle(theta):
     """Wrap an angle (radians, scalar or array) into [-pi, pi)."""
     return (np.asarray(theta) + math.pi) % (2 * math.pi) - math.pi
+
+
+ACCEPT_NORMAL = 0.004
+"""m: the gap along the face normal within which two EP-Faces snap together (Sec. 3, area of acceptance)."""
+ACCEPT_PARALLEL = 0.007
+"""m: the offset across the face within which two EP-Faces snap together (Sec. 3)."""
+ACCEPT_ANGLE = math.radians(10.0)
+"""rad: how far from opposed the two faces' normals may be for them to snap together (Sec. 3)."""
+
+
+def face_gap(pose_a, face_a: Face, pose_b, face_b: Face, width: float) -> tuple:
+    """How far ``face_b`` of a module at ``pose_b`` lies from mating ``face_a`` of one at ``pose_a``.
+
+    Poses ``(x, y, theta)`` (m, m, rad) of squares of side ``width`` (m).
+
+    Returns
+    -------
+    (gap, offset, angle) : tuple of float
+        From the centre of face a to that of face b: along face a's outward normal and across it (m), and
+        the angle of the two normals from opposed, in [-pi, pi) (rad).  Both faces mate in their area of
+        acceptance when ``|gap| <= ACCEPT_NORMAL``, ``|offset| <= ACCEPT_PARALLEL`` and ``|angle| <=
+        ACCEPT_ANGLE`` (:func:`mates`).
+    """
+    na, nb = pose_a[2] + face_a.angle, pose_b[2] + face_b.angle
+    return (*_face_offsets(pose_a, na, pose_b, nb, width), float(wrap_angle(na - nb - math.pi)))
+
+
+def _face_offsets(pose_a, na: float, pose_b, nb: float, width: float) -> tuple:
+    """(gap, offset) of :func:`face_gap`, from the faces' outward normal angles ``na`` and ``nb``."""
+    dx = pose_b[0] + width / 2 * math.cos(nb) - (pose_a[0] + width / 2 * math.cos(na))
+    dy = pose_b[1] + width / 2 * math.sin(nb) - (pose_a[1] + width / 2 * math.sin(na))
+    c, s = math.cos(na), math.sin(na)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def mates(pose_a, face_a: Face, pose_b, face_b: Face, width: float) -> bool:
+    """Whether two faces are in each other's area of acceptance (Sec. 3; :func:`face_gap`).  The normals are
+    tested first: most faces a connector looks at face elsewhere."""
+    na, nb = pose_a[2] + face_a.angle, pose_b[2] + face_b.angle
+    if abs(float(wrap_angle(na - nb - math.pi))) > ACCEPT_ANGLE:
+        return False
+    gap, offset = _face_offsets(pose_a, na, pose_b, nb, width)
+    return abs(gap) <= ACCEPT_NORMAL and abs(offset) <= ACCEPT_PARALLEL
 
 
 def compose(base: np.ndarray, local: np.ndarray) -> np.ndarray:

@@ -29,14 +29,14 @@ from scipy.spatial import cKDTree
 
 from .dofs import TILT_LIMIT, TILT_SLACK, Dof
 from .errors import InputError
-from .geometry import Face, wrap_angle
+from .geometry import ACCEPT_ANGLE, ACCEPT_NORMAL, ACCEPT_PARALLEL, Face, face_gap, mates, wrap_angle
 from .model import Floor, Kinematics, Plan, Topology, Unfolding
 from .unfolding import unfold
 
-__all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "check_floor", "check_id",
-           "check_initial_connections", "check_joints", "check_kinematics", "check_plan_inputs", "check_plan_references", "check_poses",
-           "check_structure",
-           "check_targets", "overlapping", "validate"]
+__all__ = ["MAX_FLOOR_EXTENT", "MAX_ID_BYTES", "MAX_MANOEUVRE_STEPS", "OVERLAP_TOLERANCE", "TARGET_TOLERANCE",
+           "check_floor", "check_id", "check_initial_connections", "check_joints", "check_kinematics",
+           "check_plan_inputs", "check_plan_references", "check_poses", "check_structure", "check_targets",
+           "overlapping", "validate"]
 
 MAX_ID_BYTES = 64
 """Longest module id, bytes of UTF-8 of its text (``str(id)``): the hardware protocol's limit (docs/protocol.md)."""
@@ -428,16 +428,12 @@ def check_plan_references(plan: Plan, *, routed: bool = True) -> None:
                          field="routes", expected="a route for every module and helper of the floor")
 
 
-MATING_TOLERANCE = (0.004, 0.007, math.radians(10.0))
-"""How far two faces of an initial connection may lie from touching: along the normal (m), across it (m), and
-their normals from opposed (rad) -- the EP-Face's area of acceptance (Sec. 3), which the simulator holds them to."""
-
-
 def check_initial_connections(floor: Floor, w: float, initial, undock=()) -> None:
     """Refuse a reconfiguration plan's ``initial_connections`` and ``undock`` that its floor cannot hold.
 
     Each names two modules of the floor (ids keep their JSON type), two different ones; an initial
-    connection's two faces touch at the modules' start poses (within :data:`MATING_TOLERANCE`) and no face
+    connection's two faces touch at the modules' start poses (in each other's area of acceptance,
+    :func:`~smores_cli.core.geometry.mates`) and no face
     is in two of them.
 
     Parameters
@@ -457,7 +453,6 @@ def check_initial_connections(floor: Floor, w: float, initial, undock=()) -> Non
     modules = set(floor.modules.ids)
     by_text = {str(m): m for m in modules}
     used = {}
-    normal, parallel, angle = MATING_TOLERANCE
     for name, rows, keys in (("initial_connections", initial, ("a", "face_a", "b", "face_b")),
                              ("undock", undock, ("module", "face", "to", "to_face"))):
         for i, (a, fa, b, fb) in enumerate(rows):
@@ -477,16 +472,15 @@ def check_initial_connections(floor: Floor, w: float, initial, undock=()) -> Non
                     raise InputError(f"face {f.value} of module {m!r} is in two initial connections (also "
                                      f"{used[(m, f)]})", field=f"{where}.{key}", expected="each face in one at most")
                 used[(m, f)] = where
-            (xa, ya, ta), (xb, yb, tb) = floor.modules.pose(a), floor.modules.pose(b)
-            ta, tb = ta + Face(fa).angle, tb + Face(fb).angle
-            nax, nay, nbx, nby = math.cos(ta), math.sin(ta), math.cos(tb), math.sin(tb)
-            dx, dy = (xb + nbx * w / 2) - (xa + nax * w / 2), (yb + nby * w / 2) - (ya + nay * w / 2)
-            gap, offset = dx * nax + dy * nay, abs(dx * nay - dy * nax)
-            if abs(gap) > normal or offset > parallel or nax * nbx + nay * nby > -math.cos(angle):
+            pose_a, pose_b = floor.modules.pose(a), floor.modules.pose(b)
+            if not mates(pose_a, Face(fa), pose_b, Face(fb), w):
+                gap, offset, _ = face_gap(pose_a, Face(fa), pose_b, Face(fb), w)
                 raise InputError(f"the start poses do not put face {Face(fa).value} of {a!r} against face "
-                                 f"{Face(fb).value} of {b!r} (gap {gap * 1000:.1f} mm, offset {offset * 1000:.1f} mm)",
-                                 field=where, expected=f"faces within {normal * 1000:g} mm along the normal, "
-                                 f"{parallel * 1000:g} mm across it and {math.degrees(angle):g} degrees of opposed")
+                                 f"{Face(fb).value} of {b!r} (gap {gap * 1000:.1f} mm, offset {abs(offset) * 1000:.1f} "
+                                 "mm)", field=where, expected=f"faces within {ACCEPT_NORMAL * 1000:g} mm along the "
+                                 f"normal, {ACCEPT_PARALLEL * 1000:g} mm across it and "
+                                 f"{math.degrees(ACCEPT_ANGLE):g} degrees of opposed (the EP-Face's area of "
+                                 "acceptance, Sec. 3)")
 
 
 TARGET_TOLERANCE = 1e-6

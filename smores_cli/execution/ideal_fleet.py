@@ -21,22 +21,20 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from smores_cli.core import Face, compose, connection_key, id_key, relative, wrap_angle
+from smores_cli.core import (
+    Face,
+    compose,
+    connection_key,
+    id_key,
+    mates,
+    relative,
+    wrap_angle,
+)
 
 from .fleet import MocapSample
 from .joints import JointTracker
 
-__all__ = ["ACCEPT_ANGLE", "ACCEPT_NORMAL", "ACCEPT_PARALLEL", "IdealFleet", "mates"]
-
-ACCEPT_NORMAL = 0.004  # m: gap along the face normal within which EP-Faces snap (Sec. 3)
-ACCEPT_PARALLEL = 0.007  # m: offset across the face
-ACCEPT_ANGLE = math.radians(10.0)  # rad: how far from opposed the two normals may be
-
-
-def _face(pose, face: Face, width: float):
-    """Centre (x, y) and outward normal angle of ``face`` of a module at ``pose``."""
-    a = pose[2] + face.angle
-    return pose[0] + width / 2 * math.cos(a), pose[1] + width / 2 * math.sin(a), a
+__all__ = ["IdealFleet", "mates"]  # mates, the area of acceptance (Sec. 3): smores_cli.core.geometry
 
 
 def _mated(pose_a, face_a: Face, face_b: Face, width: float) -> np.ndarray:
@@ -44,17 +42,6 @@ def _mated(pose_a, face_a: Face, face_b: Face, width: float) -> np.ndarray:
     na = pose_a[2] + face_a.angle
     th = float(wrap_angle(na + math.pi - face_b.angle))
     return np.array([pose_a[0] + width * math.cos(na), pose_a[1] + width * math.sin(na), th])
-
-
-def mates(pose_a, face_a: Face, pose_b, face_b: Face, width: float) -> bool:
-    """Whether two faces are in each other's area of acceptance (Sec. 3)."""
-    xa, ya, na = _face(pose_a, face_a, width)
-    xb, yb, nb = _face(pose_b, face_b, width)
-    if abs(float(wrap_angle(na - nb - math.pi))) > ACCEPT_ANGLE:
-        return False
-    dx, dy = xb - xa, yb - ya
-    c, s = math.cos(na), math.sin(na)
-    return abs(c * dx + s * dy) <= ACCEPT_NORMAL and abs(-s * dx + c * dy) <= ACCEPT_PARALLEL
 
 
 class IdealFleet:

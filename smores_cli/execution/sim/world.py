@@ -50,7 +50,7 @@ import sys
 
 import numpy as np
 
-from smores_cli.core import Face, connection_key, id_key
+from smores_cli.core import ACCEPT_ANGLE, ACCEPT_NORMAL, ACCEPT_PARALLEL, Face, connection_key, id_key
 
 from ..fleet import MocapSample
 
@@ -95,9 +95,6 @@ MU = 0.7  # wheel-floor friction coefficient (rubber tyres on a lab floor)
 TAU_DRIVE = 0.02  # s, time constant of the wheel servo along the heading and in yaw
 TAU_SIDE = 0.01  # s, 1/natural frequency of the (critically damped) no-side-slip servo; traction-limited
 BODY_FRICTION = 0.3  # friction between module shells (plastic on plastic)
-ACCEPT_NORMAL = 0.004  # m, EP-Face area of acceptance along the normal (Sec. 3)
-ACCEPT_PARALLEL = 0.007  # m, ... parallel to the face (Sec. 3)
-ACCEPT_ANGLE = math.radians(10.0)  # rad, how far from opposed the normals may be
 CONNECTOR_FORCE = 90.0  # N, what a pair of EP-Faces holds (Sec. 3)
 BREAK_DISTANCE = 0.012  # m, face centres pulled this far apart: the magnets let go
 BREAK_ANGLE = math.radians(20.0)  # rad, ... or twisted this far from opposed
