@@ -262,6 +262,29 @@ def test_execute_through_the_cli_reports_failures_in_one_line(tmp_path):
     assert r.rc == 1 and "broken.yaml:1" in r.err and "port" in r.err and "Traceback" not in r.err
 
 
+def test_a_lab_fleet_file_runs_the_plan_on_its_modules_and_leaves_the_others_alone(tmp_path):
+    """A lab's fleet file lists every robot, ids spelt as strings, one whose host does not resolve today: the
+    plan's two modules assemble, the others are neither waited for nor resolved, and one warning names them
+    (before, a fleet keyed '0' for module 0 had "no module 0" and an extra robot "did not come up")."""
+    plan, doc = _pair(tmp_path)
+    emu = _emulator(plan)
+    try:
+        fleet = {"modules": {str(m): where for m, where in emu.fleet_doc["modules"].items()},
+                 "mocap": emu.fleet_doc["mocap"]}
+        fleet["modules"]["7"] = {"host": "no-such-robot.invalid", "port": 7000}
+        fleet["modules"]["H2"] = {"host": "127.0.0.1", "port": 9}
+        (tmp_path / "lab.yaml").write_text(yaml.safe_dump(fleet))
+        r = run(["execute", "plan.json", "--fleet", "lab.yaml"], tmp_path)
+    finally:
+        state = emu.stop()
+    assert r.rc == 0, r.err
+    report = json.loads(r.out)
+    assert report["success"] is True and _held(report) == _held(state) == _wanted(doc)
+    warnings = [line for line in r.err.splitlines() if line.startswith("smores: warning: ")]
+    assert len(warnings) == 1 and "lab.yaml" in warnings[0] and "7, H2" in warnings[0], r.err
+    assert "Traceback" not in r.err
+
+
 def test_ctrl_c_stops_every_module_and_finalises_the_log(tmp_path):
     plan, _doc = _pair(tmp_path)
     emu = _emulator(plan)

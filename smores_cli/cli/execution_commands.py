@@ -169,6 +169,7 @@ def execute(plan_file, fleet_file, log_path, key_file, max_time, output):
         try:
             report = call_core(execute_on_fleet, plan, doc, fleet_doc, key=key, log_path=log_path, max_time=max_time,
                                progress=progress, fleet_file=fsrc.file, fleet_source=fsrc,
+                               warn=lambda text: click.echo(f"smores: warning: {fsrc.file}: {text}", err=True),
                                sources={"topology": src})
         except ExecutionError as err:  # the fleet did not come up or stopped answering: the fleet file's
             raise (err if err.file not in (None, src.file) else ExecutionError(

@@ -35,7 +35,7 @@ from ..fleet import start_poses
 from ..fleet_deploy import deploy_on_fleet
 from ..session import run_session
 
-__all__ = ["START_TIMEOUT", "execute_on_fleet", "process_started"]
+__all__ = ["START_TIMEOUT", "execute_on_fleet", "fleet_for_plan", "process_started"]
 
 START_TIMEOUT = 4.5  # s from the command's start until every module has answered and been seen (exit within 5 s)
 
@@ -52,9 +52,36 @@ def process_started() -> float | None:
     return time.monotonic() - age if age >= 0.0 else None
 
 
+def fleet_for_plan(plan, fleet_doc: dict, fleet_file: str | None = None) -> tuple[dict, list]:
+    """The part of a fleet document that runs ``plan``: its modules and helpers, keyed by the plan's ids.
+
+    A fleet file's ids are matched to the plan's as on the wire: ``1`` and ``'1'`` are the same module.
+
+    Returns
+    -------
+    (dict, list)
+        The fleet document with only the plan's modules and helpers, and the ids of the others (id order).
+
+    Raises
+    ------
+    InputError
+        If the fleet lacks a module or helper of the plan (naming the first, and ``fleet_file``).
+    """
+    need = sorted(start_poses(plan), key=id_key)
+    modules = fleet_doc.get("modules") or {}
+    by_name = {str(m): m for m in modules}
+    missing = [m for m in need if str(m) not in by_name]
+    if missing:
+        raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
+                         expected=f"every module and helper of the plan ({len(need)})")
+    wanted = {str(m) for m in need}
+    unused = sorted((m for m in modules if str(m) not in wanted), key=id_key)
+    return {**fleet_doc, "modules": {m: modules[by_name[str(m)]] for m in need}}, unused
+
+
 def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None = None, log_path=None,
                      max_time: float | None = None, progress=None, fleet_file: str | None = None,
-                     started: float | None = None, fleet_source=None) -> dict:
+                     started: float | None = None, fleet_source=None, warn=None) -> dict:
     """Run ``plan`` on the fleet of ``fleet_doc``; return its ``smores.report/1`` document (``world: "udp"``).
 
     ``plan``, ``plan_doc``, ``max_time`` (wall seconds), ``log_path`` and
@@ -71,6 +98,9 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
     fleet_source : smores_cli.io.Source, optional
         Where the fleet document came from (:func:`smores_cli.io.load_fleet`): its errors (a host that does
         not resolve) name the file and the field's line; else ``fleet_file``.
+    warn : callable, optional
+        ``warn(text)``: told of the fleet's modules that are not in the plan (a lab's fleet file lists every
+        robot; a plan uses some of them), which are neither waited for nor commanded.
     started : float, optional
         ``time.monotonic()`` when the command began: the fleet must be up :data:`START_TIMEOUT` after it.
         Default: when this process started if that is less than :data:`START_TIMEOUT` ago (a command-line
@@ -87,12 +117,10 @@ def execute_on_fleet(plan, plan_doc: dict, fleet_doc: dict, *, key: bytes | None
     from .udp_fleet import UdpFleet
 
     require_routes(plan)
-    need = set(start_poses(plan))
-    have = set(fleet_doc.get("modules", {}))
-    missing = sorted(need - have, key=id_key)
-    if missing:
-        raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
-                         expected=f"every module and helper of the plan ({len(need)})")
+    fleet_doc, unused = fleet_for_plan(plan, fleet_doc, fleet_file)
+    if unused and warn is not None:
+        warn(f"{len(unused)} module(s) of the fleet not in the plan left alone: "
+             + ", ".join(map(str, unused[:5])) + (", ..." if len(unused) > 5 else ""))
     width = plan.assignment.unfolding.topology.module_width
     initial, undock = read_initial_connections(plan_doc, plan)  # a reconfiguration: the modules start connected
     if started is None:
