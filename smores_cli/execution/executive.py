@@ -79,6 +79,18 @@ CONTROL_HZ = 40.0  # command loop (Sec. 3: ~40 Hz UDP exchange)
 POSE_LOG_HZ = 20.0  # /modules/<id>/pose and /tf
 SCENE_LOG_HZ = 2.0  # /scene
 ALIGN_TIMEOUT = 6.0  # s of pose adjustment before the action retries
+ALIGN_GAINS = (2.0, 3.0)
+"""Eq. 6's gains (k1, k2), 1/s, as the executive runs it: the paper's k1 = 2, and k2 = 3 for the paper's 1.
+
+Every adjustment holds the plan clock for everybody, so its length adds up
+over every dock.  With the paper's k2 the heading settled at 1/s and the
+adjustments took 1 to 2 s each; on the twenty forty-module trees of
+``bench_sim.py --assemble`` with 2 mm / 0.01 rad of noise k2 = 3 gives a
+median executed makespan of 1.14 times the planned one, 0 retries (1.25, 5
+retries with k2 = 1; 1.19, 1 with k2 = 2; 1.12, 0 with k2 = 4), all twenty assembled each time
+(``docs/performance.md``, "Assembly in simulation").  The paper's gains stay
+the default of :func:`~smores_cli.execution.control.adjust`.
+"""
 ALIGN_FILTER = 0.25  # per control period: weight of a new sample in the pose that pose adjustment steers by
 SETTLE_RATE = 0.1  # per control period: weight of a new sample in a docked module's averaged pose
 FRAME_RADIUS = 0.3  # m: docked modules whose targets lie this near a module's target give its structure frame
@@ -397,7 +409,7 @@ class _Runner:
                 return 0.0, 0.0
             if now - st["since"] > ALIGN_TIMEOUT:
                 return self._retry(who, m, "not aligned", again=st.get("then") == "again")
-            v, om = adjust_clear(pose, st["goal"], st["axis"], kin.approach_speed)
+            v, om = adjust_clear(pose, st["goal"], st["axis"], kin.approach_speed, gains=ALIGN_GAINS)
             return clip(v, om, kin.approach_speed, kin.turn_rate)
         if st["mode"] in ("wait", "again"):
             self._log_approach(who, pose)
