@@ -321,7 +321,12 @@ def test_pose_adjustment_under_motion_capture_noise_settles_without_a_retry(tmp_
     """With the assembly benchmark's motion-capture noise (2 mm, 0.01 rad) every pose adjustment of a 20-module
     tree ends aligned within its timeout: the laws steer by a low-passed pose.  Fed the raw samples, the
     backing-away law chased the noise (a 3 mm offset asks for a 0.3 rad heading), the heading never settled and
-    one adjustment of this run timed out ("not aligned") and retried."""
+    one adjustment of this run timed out ("not aligned") and retried.
+
+    Every adjustment holds the plan clock for everybody, so each is kept short: none lasts longer than 1.3 s
+    (Eq. 6 with the executive's heading gain k2 = 3: 0.75 s the longest here; with the paper's k2 = 1 the
+    heading settles at 1/s and the longest adjustment of this run takes 1.68 s)."""
+    from smores_cli.execution.executive import CONTROL_HZ
     from smores_cli.io.runlog import RunLog, read_run
 
     p = plan(random_topology(20, 0), random_floor(20, 0, helpers=4), routes=True)
@@ -330,6 +335,13 @@ def test_pose_adjustment_under_motion_capture_noise_settles_without_a_retry(tmp_
     with RunLog(path, fleet.ids(), helpers=p.assignment.floor.helpers.ids) as log:
         outcome = execute(p, fleet, log=log, max_time=3 * p.choreography.makespan + 120)
     _assert_assembled(p, outcome, fleet)
-    events = read_run(path).events
-    assert [e for e in events if e["kind"] == "retry"] == []
-    assert sum(e["kind"] == "aligned" for e in events) >= 20  # every module (and helper) adjusted
+    run = read_run(path)
+    assert [e for e in run.events if e["kind"] == "retry"] == []
+    assert sum(e["kind"] == "aligned" for e in run.events) >= 20  # every module (and helper) adjusted
+    longest = 0.0
+    for m, a in run.alignment.items():
+        t = a[run.alignment_phase[m] == "adjust", 0]
+        for s in np.split(t, np.flatnonzero(np.diff(t) > 1.5 / CONTROL_HZ) + 1):  # one adjustment each
+            if len(s):
+                longest = max(longest, s[-1] - s[0])
+    assert 0.5 < longest <= 1.3  # some adjustment has work to do; none holds everybody long
