@@ -69,13 +69,13 @@ def fleet_for_plan(plan, fleet_doc: dict, fleet_file: str | None = None) -> tupl
     """
     need = sorted(start_poses(plan), key=id_key)
     modules = fleet_doc.get("modules") or {}
-    by_name = {str(m): m for m in modules}
+    by_name = {str(m): m for m in modules}  # the fleet's own spelling of each id on the wire
     missing = [m for m in need if str(m) not in by_name]
     if missing:
         raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
                          expected=f"every module and helper of the plan ({len(need)})")
-    wanted = {str(m) for m in need}
-    unused = sorted((m for m in modules if str(m) not in wanted), key=id_key)
+    used = {by_name[str(m)] for m in need}
+    unused = sorted((m for m in modules if m not in used), key=id_key)
     return {**fleet_doc, "modules": {m: modules[by_name[str(m)]] for m in need}}, unused
 
 
