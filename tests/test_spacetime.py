@@ -262,3 +262,89 @@ def test_earliest_arrival_is_respected_without_exploring_every_wait():
     assert path is not None and path[-1][0] == 60 and path[-1][1] == goal
     # the same search without the hint waits everywhere on the 21 x 21 grid first
     assert search(res, grid, "me", start, 0, 0, goal, accept, turn_steps=1, max_expansions=400) is None
+
+
+def _earliest_arrival(res, grid, owner, node, axis, k0, goal, accept, turn_steps, limit):
+    """The oracle: the time-expanded graph swept step by step (every state reached at step k, then k + 1),
+    each move by the module docstring's rules as :meth:`Reservations.free` and
+    :meth:`Reservations.turn_free_for` state them.  The first step at which the goal is reached and accepted,
+    or None."""
+    free, turn_free = res.free_for(owner), res.turn_free_for(owner)
+    reached = {k0: {(node, axis)}}
+    for k in range(k0, limit + turn_steps + 1):
+        for n, a in sorted(reached.pop(k, ())):
+            if n == goal and accept(k):
+                return k
+            if k >= limit or not free(n, k):
+                continue
+            nxt = reached.setdefault(k + 1, set())
+            nxt.add((n, a))  # wait
+            for m in grid.along[a][n]:  # drive along the axis: the node driven to is held this step too
+                if m is not None and free(m, k) and res.walls.get((min(n, m), max(n, m)), k + 1) > k:
+                    nxt.add((m, a))
+            if res.noturn.get(n, k + turn_steps) >= k + turn_steps \
+                    and all(free(n, k + dk) for dk in range(1, turn_steps)) \
+                    and all(turn_free(n, k + dk) for dk in range(turn_steps)):
+                reached.setdefault(k + turn_steps, set()).add((n, 1 - a))
+    return None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 10**6), st.floats(0.0, 0.7), st.integers(1, 3), st.integers(0, 30))
+def test_search_arrives_as_early_as_the_time_expanded_graph_allows(seed, density, turn_steps, k_w):
+    """Unweighted, :func:`search` is exact: its arrival is the earliest step at which any sequence of waits,
+    drives and turns obeying the tables reaches the goal and is accepted (an exhaustive sweep of the
+    time-expanded graph), and each of its moves obeys them, under holds on and off the grid (the module's
+    own among them), structure, idle modules, walls, turns in place, manoeuvres forbidding turns and no-turn
+    nodes, all from random steps."""
+    rng = np.random.default_rng(seed)
+    grid = Grid(0.1, (0, 0), (5, 4))
+    res = Reservations(grid.size, adjacent=[grid.neighbours(n) for n in range(grid.size)])
+
+    def span():
+        k = int(rng.integers(0, 20))
+        return k, k + int(rng.integers(1, 10))
+
+    for n in range(grid.size):
+        for _ in range(int(rng.integers(0, 5))):
+            r = rng.random()
+            if r < density / 8:
+                res.add_structure([n], int(rng.integers(5, 40)))
+            elif r < density / 4:
+                res.set_idle(f"i{n}", n, int(rng.integers(5, 40)))
+            elif r < density:
+                res.hold(n, *span(), (("other",), ("me",), ("me", "other"))[int(rng.integers(0, 3))],
+                         offgrid=bool(rng.random() < 0.3))
+            elif r < density * 1.5:
+                res.hold_turn(n, *span(), ("turner",))
+            elif r < density * 1.8:
+                res.forbid_turns(n, *span(), ("manoeuvre",))
+    for u, v in zip(*grid.edges()):
+        if rng.random() < density / 4:
+            res.add_walls([(int(u), int(v))], int(rng.integers(0, 20)))
+    for n in range(grid.size):
+        if rng.random() < density / 3:
+            res.add_noturn([n], int(rng.integers(0, 20)))
+    start, goal = (int(x) for x in rng.choice(grid.size, size=2, replace=False))
+    res.idle.pop(start, None), res.structure.pop(start, None)
+    k0, axis = int(rng.integers(0, 6)), int(rng.integers(0, 2))
+
+    def accept(k):
+        return k >= k_w or res.open(goal, k, k_w, ("me",))
+
+    path = search(res, grid, "me", start, axis, k0, goal, accept, turn_steps, max_expansions=10**6, horizon=90)
+    expected = _earliest_arrival(res, grid, "me", start, axis, k0, goal, accept, turn_steps, k0 + 90)
+    assert (path and path[-1][0]) == expected
+    if path is not None:
+        assert path[0] == (k0, start, axis) and path[-1][1] == goal
+        free, turn_free = res.free_for("me"), res.turn_free_for("me")
+        for (k1, n1, a1), (k2, n2, a2) in itertools.pairwise(path):
+            assert free(n1, k1)
+            if n2 != n1:
+                assert (k2, a2) == (k1 + 1, a1) and n2 in grid.along[a1][n1] and free(n2, k1)
+                assert res.walls.get((min(n1, n2), max(n1, n2)), k2) > k1
+            elif a2 != a1:
+                assert k2 == k1 + turn_steps and res.noturn.get(n1, k2) >= k2
+                assert all(free(n1, k) and turn_free(n1, k) for k in range(k1, k2))
+            else:
+                assert k2 == k1 + 1
