@@ -18,11 +18,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev,sim,cluster]'
 	@touch $@
 
-# The layer contract (pyproject.toml), the linter, then the suite.
+# The layer contract (pyproject.toml), the linter, then the suite in $(JOBS) worker processes (pytest-xdist).
 test: install
 	$(BIN)/lint-imports
 	$(BIN)/ruff check .
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(JOBS)
 
 DEMO := out/mobile-manipulator
 
