@@ -114,14 +114,29 @@ def test_every_interface_is_named_so_in_the_fleet_document():
         assert {v["host"] for v in [*doc["modules"].values(), doc["mocap"]]} == {"0.0.0.0"}
 
 
+def _fixed_base_emulator(tries: int = 5):
+    """An emulator of two modules on a fixed base port: a free ephemeral port and the two after it.  Another
+    process (the suite's other worker among them) may take one of them between the probe and the bind: then
+    another base is tried."""
+    for _ in range(tries):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        base = s.getsockname()[1]
+        s.close()
+        if base > 65000:
+            continue
+        emu = Emulator({"b": (0, 0, 0), 2: (1, 0, 0)}, base_port=base)
+        try:
+            emu.start()
+        except ExecutionError:
+            continue
+        return emu, base
+    pytest.skip("no free range of three ports found for a fixed base port")
+
+
 def test_fixed_base_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    base = s.getsockname()[1]
-    s.close()
-    if base > 65000:
-        pytest.skip("ephemeral port too high to lay out a base port range")
-    with Emulator({"b": (0, 0, 0), 2: (1, 0, 0)}, base_port=base) as emu:
+    emu, base = _fixed_base_emulator()
+    with emu:
         doc = emu.fleet_doc
         assert doc["modules"][2]["port"] == base and doc["modules"]["b"]["port"] == base + 1
         assert doc["mocap"]["port"] == base + 2
