@@ -305,13 +305,16 @@ def test_search_arrives_as_early_as_the_time_expanded_graph_allows(seed, density
         k = int(rng.integers(0, 20))
         return k, k + int(rng.integers(1, 10))
 
+    start, goal = (int(x) for x in rng.choice(grid.size, size=2, replace=False))
     for n in range(grid.size):
         for _ in range(int(rng.integers(0, 5))):
             r = rng.random()
             if r < density / 8:
-                res.add_structure([n], int(rng.integers(5, 40)))
+                if n != start:  # the module stands there
+                    res.add_structure([n], int(rng.integers(5, 40)))
             elif r < density / 4:
-                res.set_idle(f"i{n}", n, int(rng.integers(5, 40)))
+                if n != start:
+                    res.set_idle(f"i{n}", n, int(rng.integers(5, 40)))
             elif r < density:
                 res.hold(n, *span(), (("other",), ("me",), ("me", "other"))[int(rng.integers(0, 3))],
                          offgrid=bool(rng.random() < 0.3))
@@ -325,8 +328,6 @@ def test_search_arrives_as_early_as_the_time_expanded_graph_allows(seed, density
     for n in range(grid.size):
         if rng.random() < density / 3:
             res.add_noturn([n], int(rng.integers(0, 20)))
-    start, goal = (int(x) for x in rng.choice(grid.size, size=2, replace=False))
-    res.idle.pop(start, None), res.structure.pop(start, None)
     k0, axis = int(rng.integers(0, 6)), int(rng.integers(0, 2))
 
     def accept(k):
