@@ -375,7 +375,7 @@ def test_execute_runs_a_deploy_phase_through_dof_commands_and_the_emulator_track
     reached = pan[np.argmax(pan[:, 3] >= 0.5 - 1e-3), 0] - start
     assert reached == pytest.approx(0.5 / JOINT_SPEED, abs=0.15)  # rate-limited, not a jump
     # nowhere faster than the joints turn, over any stretch of the log: a report's receive time may lag its
-    # reading by up to LAG under load (the suite's other worker, another job), the angles are 0.01 rad steps
+    # reading by up to ``lag`` s under load (the suite's other worker, another job); angles are 0.01 rad steps
     lag, t, angle = 0.1, pan[:, 0], pan[:, 3]
     i, j = np.triu_indices(len(t), 1)  # every report i and a later one j
     assert np.all(angle[j] - angle[i] <= JOINT_SPEED * (t[j] - t[i] + lag) + 0.01)

@@ -264,33 +264,41 @@ def test_earliest_arrival_is_respected_without_exploring_every_wait():
     assert search(res, grid, "me", start, 0, 0, goal, accept, turn_steps=1, max_expansions=400) is None
 
 
-def _earliest_arrival(res, grid, owner, node, axis, k0, goal, accept, turn_steps, limit):
-    """The oracle: the time-expanded graph swept step by step (every state reached at step k, then k + 1),
-    each move by the module docstring's rules as :meth:`Reservations.free` and
-    :meth:`Reservations.turn_free_for` state them.  The first step at which the goal is reached and accepted,
-    or None."""
+def _moves(res, grid, owner, n, a, k, turn_steps):
+    """The states one move takes a module at ``(n, a)`` in step ``k`` to, by the module docstring's rules as
+    :meth:`Reservations.free` and :meth:`Reservations.turn_free_for` state them (``n`` free at ``k``): a
+    wait, a drive along the axis (the node driven to is held this step too, no wall up), a quarter turn (the
+    node free through it, nobody turning near, not a no-turn node by its end)."""
     free, turn_free = res.free_for(owner), res.turn_free_for(owner)
+    out = [(k + 1, n, a)]
+    for m in grid.along[a][n]:
+        if m is not None and free(m, k) and res.walls.get((min(n, m), max(n, m)), k + 1) > k:
+            out.append((k + 1, m, a))
+    if res.noturn.get(n, k + turn_steps) >= k + turn_steps \
+            and all(free(n, k + dk) for dk in range(1, turn_steps)) \
+            and all(turn_free(n, k + dk) for dk in range(turn_steps)):
+        out.append((k + turn_steps, n, 1 - a))
+    return out
+
+
+def _earliest_arrival(res, grid, owner, node, axis, k0, goal, accept, turn_steps, limit):
+    """The oracle: the time-expanded graph swept step by step (every state reached at step k, then k + 1) by
+    :func:`_moves`.  The first step at which the goal is reached and accepted, or None."""
+    free = res.free_for(owner)
     reached = {k0: {(node, axis)}}
     for k in range(k0, limit + turn_steps + 1):
         for n, a in sorted(reached.pop(k, ())):
             if n == goal and accept(k):
                 return k
-            if k >= limit or not free(n, k):
-                continue
-            nxt = reached.setdefault(k + 1, set())
-            nxt.add((n, a))  # wait
-            for m in grid.along[a][n]:  # drive along the axis: the node driven to is held this step too
-                if m is not None and free(m, k) and res.walls.get((min(n, m), max(n, m)), k + 1) > k:
-                    nxt.add((m, a))
-            if res.noturn.get(n, k + turn_steps) >= k + turn_steps \
-                    and all(free(n, k + dk) for dk in range(1, turn_steps)) \
-                    and all(turn_free(n, k + dk) for dk in range(turn_steps)):
-                reached.setdefault(k + turn_steps, set()).add((n, 1 - a))
+            if k < limit and free(n, k):
+                for k1, m, b in _moves(res, grid, owner, n, a, k, turn_steps):
+                    reached.setdefault(k1, set()).add((m, b))
     return None
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 10**6), st.floats(0.0, 0.7), st.integers(1, 3), st.integers(0, 30))
+@example(seed=7398, density=0.1640625, turn_steps=2, k_w=5)  # a two-step turn whose second step is held
 def test_search_arrives_as_early_as_the_time_expanded_graph_allows(seed, density, turn_steps, k_w):
     """Unweighted, :func:`search` is exact: its arrival is the earliest step at which any sequence of waits,
     drives and turns obeying the tables reaches the goal and is accepted (an exhaustive sweep of the
@@ -338,14 +346,5 @@ def test_search_arrives_as_early_as_the_time_expanded_graph_allows(seed, density
     assert (path and path[-1][0]) == expected
     if path is not None:
         assert path[0] == (k0, start, axis) and path[-1][1] == goal
-        free, turn_free = res.free_for("me"), res.turn_free_for("me")
-        for (k1, n1, a1), (k2, n2, a2) in itertools.pairwise(path):
-            assert free(n1, k1)
-            if n2 != n1:
-                assert (k2, a2) == (k1 + 1, a1) and n2 in grid.along[a1][n1] and free(n2, k1)
-                assert res.walls.get((min(n1, n2), max(n1, n2)), k2) > k1
-            elif a2 != a1:
-                assert k2 == k1 + turn_steps and res.noturn.get(n1, k2) >= k2
-                assert all(free(n1, k) and turn_free(n1, k) for k in range(k1, k2))
-            else:
-                assert k2 == k1 + 1
+        for (k1, n1, a1), later in itertools.pairwise(path):  # every move one the tables allow
+            assert res.free(n1, k1, "me") and later in _moves(res, grid, "me", n1, a1, k1, turn_steps)

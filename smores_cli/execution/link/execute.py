@@ -69,7 +69,7 @@ def fleet_for_plan(plan, fleet_doc: dict, fleet_file: str | None = None) -> tupl
     """
     need = sorted(start_poses(plan), key=id_key)
     modules = fleet_doc.get("modules") or {}
-    by_name = {str(m): m for m in modules}  # the fleet's own spelling of each id on the wire
+    by_name = {str(m): m for m in modules}  # an id as the wire spells it -> as the fleet file does
     missing = [m for m in need if str(m) not in by_name]
     if missing:
         raise InputError(f"the fleet has no module {missing[0]!r} of the plan", file=fleet_file, field="modules",
